@@ -1,0 +1,16 @@
+# The task pool of the paper (Sec. V-A) on Talos. Task names are part of the interface.
+robot: robot.yaml
+support:            # the left sole stays on the ground: resolves the free flyer, never reported
+  name: support
+  type: placement
+  frame: left_sole_link
+tasks:
+  - {name: com, type: com}
+  - {name: two_feet, type: relative_placement, frame: right_sole_link, reference_frame: left_sole_link}
+  - {name: right_grab, type: position, frame: gripper_right_base_link}
+  - {name: left_grab, type: position, frame: gripper_left_base_link}
+  - {name: right_screw, type: placement, frame: gripper_right_base_link}
+  - {name: left_screw, type: placement, frame: gripper_left_base_link}
+  - {name: gaze, type: gaze, frame: rgbd_optical_frame}
+  - {name: head, type: placement, frame: head_2_link}
+  - {name: chest, type: orientation, frame: torso_2_link}

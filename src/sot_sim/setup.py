@@ -1,0 +1,37 @@
+"""ament_python package ``sot_sim``: simulated Talos, simulated mocap and bag recording."""
+import os
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+package_name = 'sot_sim'
+
+# Parameter files live in the repository's top-level config/ directory (../../config from here), shared by
+# all packages. colcon wants data_files relative to the working directory of setup.py.
+config_dir = Path(__file__).resolve().parent.parent.parent / 'config'
+config_files = sorted(os.path.relpath(path) for path in config_dir.glob('*.yaml'))
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{package_name}']),
+        (f'share/{package_name}', ['package.xml']),
+        (f'share/{package_name}/config', config_files),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Task Recognition Team',
+    maintainer_email='dev@example.com',
+    description='Simulated Talos (stack of tasks), simulated mocap and bag recording for task_recognition.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'sot_sim = sot_sim.nodes.sot_sim_node:main',
+            'mocap_sim = sot_sim.nodes.mocap_sim_node:main',
+            'record = sot_sim.nodes.record:main',
+        ],
+    },
+)

@@ -1,0 +1,54 @@
+"""Safe YAML loading with one-line errors that say which file and which key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Load a YAML mapping from ``path``; any failure is a one-line :class:`ConfigError`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        msg = f"cannot read {path}: {err.strerror or err}"
+        raise ConfigError(msg) from err
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        loc = f" line {mark.line + 1}" if mark is not None else ""
+        msg = f"{path}{loc}: invalid YAML ({getattr(err, 'problem', err)})"
+        raise ConfigError(msg) from err
+    if not isinstance(doc, dict):
+        msg = f"{path}: expected a mapping at the top level, got {type(doc).__name__}"
+        raise ConfigError(msg)
+    return doc
+
+
+def require(doc: dict[str, Any], key: str, where: str) -> Any:
+    """``doc[key]``, or a :class:`ConfigError` naming ``where`` and the missing key."""
+    if key not in doc:
+        msg = f"{where}: missing key {key!r}"
+        raise ConfigError(msg)
+    return doc[key]
+
+
+def as_vector(value: Any, size: int, where: str) -> "np.ndarray":
+    """Convert a YAML list to a float vector of length ``size`` or raise a :class:`ConfigError`."""
+    import numpy as np
+
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as err:
+        msg = f"{where}: expected {size} numbers, got {value!r}"
+        raise ConfigError(msg) from err
+    if arr.size != size or not np.all(np.isfinite(arr)):
+        msg = f"{where}: expected {size} finite numbers, got {value!r}"
+        raise ConfigError(msg)
+    return arr

@@ -1,0 +1,96 @@
+"""Typed results of the reverse-control analysis (JSON at the edges only: :meth:`RecognitionResult.to_dict`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+
+class Method(str, Enum):
+    """Task-selection methods: Alg. 1 as published, or this project's robust variant."""
+
+    PAPER = "paper"
+    ROBUST = "robust"
+
+
+@dataclass
+class DetectedTask:
+    """One recognised task.
+
+    Attributes:
+        name: pool name of the task.
+        order: detection order, 1-based.
+        score: selection score (lower is better; the normalised fitting residue of eq. 8 for ``paper``).
+        gain: fitted exponential-decrease gain λ [1/s] (eq. 1); None for a hold task (no motion of its own).
+        target: fitted target s*, as ``Task.target_to_list`` (for gaze: gazed point [m] then image target).
+        hold: the task keeps its initial value (its own task-space motion is at the noise level).
+        subsumes: pool tasks that this task makes redundant (e.g. ``right_screw`` subsumes ``right_grab``).
+    """
+
+    name: str
+    order: int
+    score: float
+    gain: float | None
+    target: list[float]
+    hold: bool = False
+    subsumes: list[str] = field(default_factory=list)
+
+    def params(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"gain": self.gain, "target": self.target, "hold": self.hold}
+        if self.name == "gaze" or (len(self.target) == 5):
+            out["gazed_point"] = self.target[:3]
+        return out
+
+
+@dataclass
+class CandidateFit:
+    """The fit of one candidate's behaviour model in its task space (for Fig. 7/9 plots)."""
+
+    name: str
+    times_s: np.ndarray  # (T,)
+    observed: np.ndarray  # (T, k) observed task-space trajectory e(t) - e(0)
+    fitted: np.ndarray  # (T, k) model trajectory
+    score: float
+    selected: bool
+
+
+@dataclass
+class RecognitionResult:
+    """What reverse control found in one motion.
+
+    ``motion_norm`` is ∫‖q̇‖² dt; ``residual_norms[i]`` is ∫‖P q̇‖² dt after projecting out the first i+1
+    detected tasks (Fig. 6/15/17); ``final_residual`` the last of them (or ``motion_norm`` if none).
+    """
+
+    method: Method
+    tasks: list[DetectedTask]
+    motion_norm: float
+    residual_norms: list[float]
+    final_residual: float
+    epsilon: float
+    samples: int
+    duration_s: float
+    first_iteration_fits: list[CandidateFit] = field(default_factory=list)
+
+    @property
+    def names(self) -> list[str]:
+        return [task.name for task in self.tasks]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON report of ``task-recognition analyze --json``."""
+        return {
+            "method": self.method.value,
+            "tasks": [
+                {"name": t.name, "order": t.order, "score": t.score, "params": t.params(), "subsumes": t.subsumes}
+                for t in self.tasks
+            ],
+            "motion_norm": self.motion_norm,
+            "residual_norms": list(self.residual_norms),
+            "final_residual": self.final_residual,
+            "epsilon": self.epsilon,
+            "samples": self.samples,
+            "duration_s": self.duration_s,
+        }

@@ -1,0 +1,105 @@
+"""Gaze task: bring a world point to given image-plane coordinates of a camera frame (2-D).
+
+With ``p_c = (x, y, z) = cMo · p`` the point in the camera (optical) frame, the feature is the normalised
+image point ``s = (x/z, y/z)`` and e = s - s* (unitless). For a world-fixed point and a camera twist
+[v; ω] (LOCAL), ṗ_c = -v + [p_c]ₓ ω, so J = L(p_c) [-I, [p_c]ₓ] J_c with the interaction matrix
+L = [[1/z, 0, -x/z²], [0, 1/z, -y/z²]].
+
+The Jacobian depends on the gazed point p: the recognizer has to estimate it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..config import as_vector
+from ..configuration import Configuration
+from ..errors import SolverError
+from ..robot import RobotModel
+from .task import Task
+
+MIN_DEPTH = 1e-3  # [m] a point closer to (or behind) the optical centre cannot be gazed at
+
+
+@dataclass
+class GazeTarget:
+    """The gazed world point [m] and where it should appear in the image (normalised coordinates)."""
+
+    point: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 1.0]))  # (3,) world [m]
+    image: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) [x/z, y/z]
+
+
+def interaction_matrix(p_c: np.ndarray) -> np.ndarray:
+    """∂(x/z, y/z)/∂p_c (2, 3) at the camera-frame point ``p_c``."""
+    x, y, z = p_c
+    if z < MIN_DEPTH:
+        msg = f"gazed point is behind or at the optical centre (depth {z:.4f} m)"
+        raise SolverError(msg)
+    return np.array([[1.0 / z, 0.0, -x / z**2], [0.0, 1.0 / z, -y / z**2]])
+
+
+class GazeTask(Task):
+    """Image coordinates of ``target.point`` in ``frame`` (an optical frame: z forward)."""
+
+    dim = 2
+    kind = "gaze"
+
+    def __init__(self, name: str, robot: RobotModel, frame: str) -> None:
+        super().__init__(name)
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.target = GazeTarget()
+
+    def point_in_camera(self, conf: Configuration, point: np.ndarray | None = None) -> np.ndarray:
+        """The gazed point (or ``point``) expressed in the camera frame (3,) [m]."""
+        return conf.frame_placement(self.frame_id).actInv(self.target.point if point is None else point)
+
+    def image_point(self, conf: Configuration) -> np.ndarray:
+        """s(q) = (x/z, y/z) of the gazed point."""
+        p_c = self.point_in_camera(conf)
+        if p_c[2] < MIN_DEPTH:
+            msg = f"task {self.name}: gazed point is behind the camera (depth {p_c[2]:.4f} m)"
+            raise SolverError(msg)
+        return p_c[:2] / p_c[2]
+
+    def current_value(self, conf: Configuration) -> GazeTarget:
+        return GazeTarget(point=self.target.point.copy(), image=self.image_point(conf))
+
+    def compute_error(self, conf: Configuration) -> np.ndarray:
+        return self.image_point(conf) - self.target.image
+
+    def compute_jacobian(self, conf: Configuration) -> np.ndarray:
+        p_c = self.point_in_camera(conf)
+        point_motion = np.hstack([-np.eye(3), pin.skew(p_c)])  # (3, 6): ṗ_c per camera twist
+        return interaction_matrix(p_c) @ point_motion @ conf.frame_jacobian(self.frame_id)
+
+    def set_target(self, target: Any) -> None:
+        if not isinstance(target, GazeTarget):
+            target = self.target_from_list(list(target))
+        self.target = GazeTarget(np.array(target.point, dtype=float), np.array(target.image, dtype=float))
+
+    def get_target(self) -> GazeTarget:
+        return GazeTarget(self.target.point.copy(), self.target.image.copy())
+
+    def retract(self, value: Any, delta: np.ndarray) -> GazeTarget:
+        return GazeTarget(np.array(value.point), np.asarray(value.image) + np.asarray(delta, dtype=float))
+
+    def offset_target(self, value: Any, offset: dict[str, Any]) -> GazeTarget:
+        """``point`` (absolute world point [m]) and/or ``image`` (absolute image target); default centre."""
+        point = value.point if "point" not in offset else as_vector(offset["point"], 3, f"task {self.name} point")
+        image = as_vector(offset.get("image", [0.0, 0.0]), 2, f"task {self.name} image")
+        return GazeTarget(np.array(point, dtype=float), image)
+
+    @staticmethod
+    def target_to_list(target: Any) -> list[float]:
+        """``[px, py, pz, sx, sy]``: gazed world point [m], then its target image coordinates."""
+        return [float(x) for x in np.concatenate([target.point, target.image])]
+
+    @staticmethod
+    def target_from_list(values: list[float]) -> GazeTarget:
+        arr = np.asarray(values, dtype=float)
+        return GazeTarget(arr[:3].copy(), arr[3:5].copy() if arr.size >= 5 else np.zeros(2))

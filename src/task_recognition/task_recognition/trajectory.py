@@ -1,0 +1,123 @@
+"""Observed joint trajectories: the recognizer's input, independent of where they came from.
+
+A :class:`JointTrajectory` holds stamps, joint positions by name (any order, any superset of the model's
+joints is fine) and optionally the base placement. :func:`to_configurations` maps it onto the model; when the
+base is absent it is reconstructed by keeping the support frame (the left sole) at its reference placement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import TrajectoryError
+from .robot import RobotModel
+
+
+@dataclass
+class JointTrajectory:
+    """A sampled joint trajectory.
+
+    Attributes:
+        times_s: sample stamps (T,) [s], strictly increasing.
+        joint_names: names of the columns of ``positions``.
+        positions: joint positions (T, n) [rad].
+        base_poses: base placements (T, 7) ``[x, y, z, qx, qy, qz, qw]`` in the world, or None.
+        source: where the data came from (for error messages).
+    """
+
+    times_s: np.ndarray
+    joint_names: list[str]
+    positions: np.ndarray
+    base_poses: np.ndarray | None = None
+    source: str = "trajectory"
+
+    def __post_init__(self) -> None:
+        self.times_s = np.asarray(self.times_s, dtype=float).reshape(-1)
+        self.positions = np.asarray(self.positions, dtype=float)
+        n_samples = self.times_s.size
+        if self.positions.shape != (n_samples, len(self.joint_names)):
+            msg = f"{self.source}: positions have shape {self.positions.shape}, expected ({n_samples}, {len(self.joint_names)})"
+            raise TrajectoryError(msg)
+        if self.base_poses is not None:
+            self.base_poses = np.asarray(self.base_poses, dtype=float)
+            if self.base_poses.shape != (n_samples, 7):
+                msg = f"{self.source}: base poses have shape {self.base_poses.shape}, expected ({n_samples}, 7)"
+                raise TrajectoryError(msg)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.times_s.size)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.times_s[-1] - self.times_s[0]) if self.n_samples else 0.0
+
+    def validate(self, min_samples: int = 3) -> None:
+        """Raise a :class:`TrajectoryError` if the trajectory cannot be analysed."""
+        if self.n_samples < min_samples:
+            msg = f"{self.source}: {self.n_samples} samples, at least {min_samples} needed"
+            raise TrajectoryError(msg)
+        steps = np.diff(self.times_s)
+        if np.any(steps <= 0.0):
+            k = int(np.argmax(steps <= 0.0))
+            msg = f"{self.source}: stamps are not strictly increasing at sample {k + 1} (t={self.times_s[k + 1]:.6f} s)"
+            raise TrajectoryError(msg)
+        bad = ~np.isfinite(self.positions)
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            msg = f"{self.source}: non-finite position of {self.joint_names[j]!r} at sample {k}"
+            raise TrajectoryError(msg)
+
+    def slice(self, start: int, stop: int | None = None) -> "JointTrajectory":
+        """Samples ``start:stop`` as a new trajectory."""
+        base = None if self.base_poses is None else self.base_poses[start:stop]
+        return JointTrajectory(self.times_s[start:stop], list(self.joint_names), self.positions[start:stop], base, self.source)
+
+
+def support_base_placement(robot: RobotModel, q: np.ndarray, support_frame_id: int, oMsupport: pin.SE3) -> pin.SE3:
+    """Base placement that puts the support frame at ``oMsupport`` given the joint angles of ``q``."""
+    data = robot.model.createData()
+    q_local = q.copy()
+    q_local[:7] = pin.SE3ToXYZQUAT(pin.SE3.Identity())
+    pin.framesForwardKinematics(robot.model, data, q_local)
+    baseMsupport = data.oMf[support_frame_id]
+    return oMsupport * baseMsupport.inverse()
+
+
+def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_frame_id: int | None = None) -> np.ndarray:
+    """Configurations (T, nq) of ``trajectory`` on ``robot``.
+
+    Joints the model has but the trajectory lacks keep their reference value; a trajectory that carries
+    none of the model's joints is refused. Without base poses on a free-flyer model, the base is placed so
+    that ``support_frame_id`` stays where it is in the reference configuration.
+    """
+    trajectory.validate()
+    index = {name: k for k, name in enumerate(trajectory.joint_names)}
+    present = [name for name in robot.actuated_joints if name in index]
+    if not present:
+        msg = f"{trajectory.source}: none of the robot's joints are in the trajectory (first names: {trajectory.joint_names[:3]})"
+        raise TrajectoryError(msg)
+    q = np.tile(robot.q_reference, (trajectory.n_samples, 1))
+    q[:, robot.joint_q_indices(present)] = trajectory.positions[:, [index[name] for name in present]]
+    if robot.free_flyer:
+        if trajectory.base_poses is not None:
+            quat = trajectory.base_poses[:, 3:]
+            norms = np.linalg.norm(quat, axis=1)
+            if np.any(~np.isfinite(norms)) or np.any(norms < 1e-6):
+                msg = f"{trajectory.source}: base orientation is not a valid quaternion"
+                raise TrajectoryError(msg)
+            q[:, :7] = trajectory.base_poses
+            q[:, 3:7] /= norms[:, None]
+        else:
+            if support_frame_id is None:
+                msg = f"{trajectory.source}: no base placement and no support frame to reconstruct it"
+                raise TrajectoryError(msg)
+            data = robot.model.createData()
+            pin.framesForwardKinematics(robot.model, data, robot.q_reference)
+            oMsupport = pin.SE3(data.oMf[support_frame_id])
+            for k in range(trajectory.n_samples):
+                q[k, :7] = pin.SE3ToXYZQUAT(support_base_placement(robot, q[k], support_frame_id, oMsupport))
+    return q
