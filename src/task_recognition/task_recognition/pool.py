@@ -67,19 +67,23 @@ class TaskPool:
         raise ConfigError(msg)
 
     def subsumed_by(self, name: str) -> list[str]:
-        """Names of pool tasks whose error is a function of task ``name``'s (same frame, smaller kind).
+        """Names of pool tasks whose error is a function of task ``name``'s.
 
-        A placement task on a frame subsumes the position and orientation tasks on that frame and the gaze
-        task of a camera rigidly attached to it is *not* listed (the attachment is a model property checked
-        numerically by the recognizer, see :func:`task_recognition.reverse_control.row_space_contains`).
+        A placement task subsumes the position, orientation and gaze tasks of frames rigidly attached to its
+        frame (same parent joint): ``right_screw`` ⊃ ``right_grab``, ``head`` ⊃ ``gaze``. Their rows lie in its
+        row space, so they can never be told apart from it by the motion they explain.
         """
         task = self[name]
-        frame = getattr(task, "frame", None)
+        joint = self._parent_joint(task)
         return [
             other.name
             for other in self.tasks
-            if other is not task and other.kind in task.subsumed_kinds and getattr(other, "frame", None) == frame
+            if other is not task and other.kind in task.subsumed_kinds and joint is not None and self._parent_joint(other) == joint
         ]
+
+    def _parent_joint(self, task: Task) -> int | None:
+        frame_id = getattr(task, "frame_id", None)
+        return None if frame_id is None else int(self.robot.model.frames[frame_id].parentJoint)
 
 
 def load_pool(path: str | Path, robot: RobotModel | None = None) -> TaskPool:

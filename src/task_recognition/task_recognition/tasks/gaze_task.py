@@ -33,13 +33,26 @@ class GazeTarget:
     image: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) [x/z, y/z]
 
 
-def interaction_matrix(p_c: np.ndarray) -> np.ndarray:
-    """∂(x/z, y/z)/∂p_c (2, 3) at the camera-frame point ``p_c``."""
-    x, y, z = p_c
-    if z < MIN_DEPTH:
-        msg = f"gazed point is behind or at the optical centre (depth {z:.4f} m)"
-        raise SolverError(msg)
-    return np.array([[1.0 / z, 0.0, -x / z**2], [0.0, 1.0 / z, -y / z**2]])
+def image_jacobian(p_c: np.ndarray, camera_jacobian: np.ndarray) -> np.ndarray:
+    """J = L(p_c) [-I, [p_c]ₓ] J_c for a batch: p_c (T, 3) [m], J_c (T, 6, nv) LOCAL -> (T, 2, nv).
+
+    The depths must be positive (callers check); this is the one implementation of the gaze Jacobian.
+    """
+    x, y, z = p_c[:, 0], p_c[:, 1], p_c[:, 2]
+    inv_z = 1.0 / z
+    # rows of L [-I, [p]x]: ∂s/∂v = L·(-I) and ∂s/∂ω = L·[p]x, written out per component
+    jac_twist = np.zeros((p_c.shape[0], 2, 6))
+    jac_twist[:, 0, 0] = -inv_z
+    jac_twist[:, 0, 2] = x * inv_z**2
+    jac_twist[:, 1, 1] = -inv_z
+    jac_twist[:, 1, 2] = y * inv_z**2
+    jac_twist[:, 0, 3] = x * y * inv_z**2
+    jac_twist[:, 0, 4] = -(1.0 + x**2 * inv_z**2)
+    jac_twist[:, 0, 5] = y * inv_z
+    jac_twist[:, 1, 3] = 1.0 + y**2 * inv_z**2
+    jac_twist[:, 1, 4] = -x * y * inv_z**2
+    jac_twist[:, 1, 5] = -x * inv_z
+    return jac_twist @ camera_jacobian
 
 
 class GazeTask(Task):
@@ -74,8 +87,10 @@ class GazeTask(Task):
 
     def compute_jacobian(self, conf: Configuration) -> np.ndarray:
         p_c = self.point_in_camera(conf)
-        point_motion = np.hstack([-np.eye(3), pin.skew(p_c)])  # (3, 6): ṗ_c per camera twist
-        return interaction_matrix(p_c) @ point_motion @ conf.frame_jacobian(self.frame_id)
+        if p_c[2] < MIN_DEPTH:
+            msg = f"task {self.name}: gazed point is behind the camera (depth {p_c[2]:.4f} m)"
+            raise SolverError(msg)
+        return image_jacobian(p_c[None], conf.frame_jacobian(self.frame_id)[None])[0]
 
     def set_target(self, target: Any) -> None:
         if not isinstance(target, GazeTarget):

@@ -1,0 +1,512 @@
+"""Reverse control: recognise the set of tasks that produced an observed motion (paper Sec. IV, Alg. 1).
+
+Two selection methods share the same ingredients — per-sample Jacobians of the whole pool, projection of the
+motion into the null space of the tasks found (eq. 4), behaviour fitting with the exponential model (eq. 8):
+
+``paper``
+    Alg. 1 as published: at each iteration fit every remaining task on its coupling-compensated task-space
+    motion (eq. 9), select the argmin of the normalised residue, project, stop when ∫‖P q̇‖² dt ≤ ε.
+    A task whose own task-space motion is nearly zero gets the score 1 (its fit explains nothing), see
+    :func:`fit_behaviour`.
+
+``robust`` (default)
+    The stack of tasks produces q̇(t) = Σᵢ (Jᵢ P^A_{i-1})⁺ (…), so q̇(t) lies in the row space of the stacked
+    Jacobians of the active tasks at every t (eq. 3) — and, for a set of tasks that is not active, it does not.
+    Selection is therefore done on the motion each task *explains* rather than on how exponential its own
+    task-space motion looks (side effects look exponential too, and hold tasks move nothing in their own
+    space): greedy forward selection of the task whose rows remove most of the residual motion
+    ∫‖P q̇‖² dt (eq. 4 applied incrementally), until the residual reaches the noise floor; then backward
+    pruning of every task whose removal leaves the residual at the noise floor (a task whose removal would
+    not change the motion cannot be known from it); then substitution of a task by a pool task it subsumes
+    (e.g. ``right_screw`` → ``right_grab``) when the smaller one explains the motion as well. Gains and
+    targets are then fitted on each detected task's own task-space motion (eq. 8). The gazed point, on which
+    the gaze Jacobian depends, is estimated from the image-plane trajectory it must follow.
+
+The termination threshold ε is estimated from the data (:meth:`Motion.noise_energy_per_dof`);
+``RecognitionOptions.epsilon`` overrides it.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares, minimize_scalar
+
+from .configuration import Configuration
+from .errors import TrajectoryError
+from .motion import Motion, prepare_motion
+from .pool import TaskPool
+from .results import CandidateFit, DetectedTask, Method, RecognitionResult
+from .tasks import GazeTarget, GazeTask, Task
+from .tasks.gaze_task import MIN_DEPTH, image_jacobian
+from .trajectory import JointTrajectory
+
+GAIN_BOUNDS = (0.02, 100.0)  # [1/s] search interval of the exponential-decrease gain λ
+NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
+NUMERICAL_FLOOR = 1e-9  # relative to ∫‖q̇‖² dt: residual considered exactly zero for noiseless data
+NEAR_ZERO_MOTION = 1e-6  # relative task-space motion below which a fit carries no evidence (score 1)
+HOLD_RATIO = 0.05  # own motion / explained motion below which a detected task is a *hold* task
+RANK_TOLERANCE = 1e-9  # relative eigenvalue below which a direction is already in the row space
+SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples (speed)
+
+
+@dataclass
+class RecognitionOptions:
+    """Options of :func:`recognize`.
+
+    Attributes:
+        method: ``robust`` (default) or ``paper``.
+        epsilon: termination threshold on ∫‖P q̇‖² dt; None estimates it from the data's noise floor.
+        skip_ms: ignore the first milliseconds of the motion (the paper skips 100 ms on the real robot).
+    """
+
+    method: Method = Method.ROBUST
+    epsilon: float | None = None
+    skip_ms: float = 0.0
+
+
+@dataclass
+class BehaviourFit:
+    """Fit of the exponential model (eq. 8) to a task-space velocity trajectory ê̇(t) (T, k).
+
+    The model is p_x(t) = x₁ e^{−λt} + x₃, whose velocity is ė_x(t) = −λ x₁ e^{−λt}; ``amplitude`` is −λ x₁ and
+    ``displacement`` = x₃ − p_x(0) = λ⁻¹ · amplitude the total task-space displacement toward the target.
+    """
+
+    gain: float  # λ [1/s]
+    amplitude: np.ndarray  # (k,)
+    fitted: np.ndarray  # (T, k)
+    residue: float  # ∫‖ê̇ − ė_x‖² dt
+    energy: float  # ∫‖ê̇‖² dt
+    score: float  # normalised residue of eq. (8), made sound near zero motion
+
+    @property
+    def displacement(self) -> np.ndarray:
+        return self.amplitude / self.gain
+
+
+def fit_behaviour(edot: np.ndarray, times: np.ndarray, weights: np.ndarray, eta: float) -> BehaviourFit:
+    """Least-squares fit of ė_x(t) = b e^{−λt} to ``edot`` (T, k): eq. (8) by variable projection.
+
+    For a given λ the optimal b is linear; λ is found on a log grid then refined by a bounded scalar search.
+    The score is (∫‖ê̇ − ė_x‖² + η) / (∫‖ê̇‖² + η): the paper's normalised residue for a moving task, and 1
+    (no evidence) for a task whose task-space motion is below the noise level η — rather than 0/0.
+    """
+    energy = float(np.sum(weights * np.sum(edot**2, axis=1)))
+
+    def residue_of(log_gain: float) -> tuple[float, np.ndarray]:
+        basis = np.exp(-np.exp(log_gain) * times)  # (T,)
+        norm = float(np.sum(weights * basis**2))
+        amplitude = (weights * basis) @ edot / norm  # (k,)
+        return max(energy - float(amplitude @ amplitude) * norm, 0.0), amplitude
+
+    grid = np.linspace(np.log(GAIN_BOUNDS[0]), np.log(GAIN_BOUNDS[1]), 48)
+    values = [residue_of(u)[0] for u in grid]
+    best = int(np.argmin(values))
+    lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
+    refined = minimize_scalar(lambda u: residue_of(u)[0], bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
+    log_gain = float(refined.x) if refined.fun <= values[best] else float(grid[best])
+    residue, amplitude = residue_of(log_gain)
+    gain = float(np.exp(log_gain))
+    fitted = np.exp(-gain * times)[:, None] * amplitude[None, :]
+    score = (residue + eta) / (energy + eta)
+    return BehaviourFit(gain, amplitude, fitted, residue, energy, float(score))
+
+
+class RowSpace:
+    """Orthonormal bases Q(t) (T, nv, r) of the row spaces of the selected Jacobians, and P q̇ (eq. 4).
+
+    ``residual`` is P^A(t) q̇(t) (T, nv) with P^A the projector onto the null space of the selected rows;
+    adding a task updates both incrementally (Gram–Schmidt of its rows against Q, rank-revealing by an
+    eigen-decomposition of the small k × k Gram matrix).
+    """
+
+    def __init__(self, velocities: np.ndarray, weights: np.ndarray) -> None:
+        self.weights = weights
+        self.basis = np.zeros((velocities.shape[0], velocities.shape[1], 0))
+        self.residual = velocities.copy()
+
+    def residual_norm(self) -> float:
+        """∫‖P q̇‖² dt."""
+        return float(np.sum(self.weights * np.sum(self.residual**2, axis=1)))
+
+    def _new_directions(self, jacobian: np.ndarray) -> np.ndarray:
+        """Orthonormal directions (T, nv, k) that the rows of ``jacobian`` (T, k, nv) add to the basis."""
+        w = np.swapaxes(jacobian, 1, 2)  # (T, nv, k)
+        scale = np.sum(w**2, axis=(1, 2))  # (T,)
+        for _ in range(2):  # twice is enough (Kahan–Parlett)
+            if self.basis.shape[2]:
+                w = w - self.basis @ (np.swapaxes(self.basis, 1, 2) @ w)
+        gram = np.swapaxes(w, 1, 2) @ w  # (T, k, k)
+        eigval, eigvec = np.linalg.eigh(gram)
+        keep = eigval > RANK_TOLERANCE * np.maximum(scale, 1e-300)[:, None]
+        inv_sqrt = np.where(keep, 1.0 / np.sqrt(np.where(keep, eigval, 1.0)), 0.0)
+        return w @ (eigvec * inv_sqrt[:, None, :])
+
+    def reduction(self, jacobian: np.ndarray) -> float:
+        """How much ∫‖P q̇‖² dt would decrease if the rows of ``jacobian`` were projected out."""
+        directions = self._new_directions(jacobian)
+        coords = np.einsum("tnk,tn->tk", directions, self.residual)
+        return float(np.sum(self.weights * np.sum(coords**2, axis=1)))
+
+    def added(self, jacobian: np.ndarray) -> "RowSpace":
+        """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
+        directions = self._new_directions(jacobian)
+        out = RowSpace.__new__(RowSpace)
+        out.weights = self.weights
+        out.basis = np.concatenate([self.basis, directions], axis=2)
+        coords = np.einsum("tnk,tn->tk", directions, self.residual)
+        out.residual = self.residual - np.einsum("tnk,tk->tn", directions, coords)
+        return out
+
+
+@dataclass
+class PoolKinematics:
+    """Per-sample kinematics of the pool along the motion.
+
+    ``jacobians[name]`` is (T, k, nv) with locked-joint columns zeroed. Every task's target is its value at
+    the first sample, so ``jacobians[name] @ q̇`` is the velocity of e(t) = s(t) ⊖ s(0). Gaze Jacobians depend
+    on the gazed point and are rebuilt by :meth:`gaze_jacobian` from the camera placements and Jacobians.
+    """
+
+    tasks: dict[str, Task]
+    initial_values: dict[str, object]
+    jacobians: dict[str, np.ndarray]
+    camera_rotations: dict[str, np.ndarray] = field(default_factory=dict)  # (T, 3, 3)
+    camera_positions: dict[str, np.ndarray] = field(default_factory=dict)  # (T, 3)
+    camera_jacobians: dict[str, np.ndarray] = field(default_factory=dict)  # (T, 6, nv)
+    support: np.ndarray | None = None  # (T, 6, nv)
+
+    def every(self, step: int) -> "PoolKinematics":
+        """Every ``step``-th sample (see :meth:`Motion.every`)."""
+        if step <= 1:
+            return self
+        sub = {name: arr[::step] for name, arr in self.jacobians.items()}
+        return PoolKinematics(
+            self.tasks,
+            self.initial_values,
+            sub,
+            {n: a[::step] for n, a in self.camera_rotations.items()},
+            {n: a[::step] for n, a in self.camera_positions.items()},
+            {n: a[::step] for n, a in self.camera_jacobians.items()},
+            None if self.support is None else self.support[::step],
+        )
+
+    def camera_points(self, name: str, point: np.ndarray) -> np.ndarray:
+        """The world point ``point`` in the camera frame of gaze task ``name`` at every sample (T, 3)."""
+        rel = point[None, :] - self.camera_positions[name]
+        return np.einsum("tji,tj->ti", self.camera_rotations[name], rel)
+
+    def gaze_jacobian(self, name: str, point: np.ndarray) -> np.ndarray:
+        p_c = self.camera_points(name, point)
+        p_c[:, 2] = np.maximum(p_c[:, 2], MIN_DEPTH)
+        return image_jacobian(p_c, self.camera_jacobians[name])
+
+
+def pool_kinematics(motion: Motion, pool: TaskPool) -> PoolKinematics:
+    """Compute every pool task's Jacobian at every sample (one pinocchio pass per sample)."""
+    robot = pool.robot
+    mask = robot.controlled_mask
+    tasks = {task.name: copy.copy(task) for task in pool.tasks}
+    support = copy.copy(pool.support)
+    data = robot.model.createData()
+    conf0 = Configuration(robot, motion.configurations[0], data)
+    initial: dict[str, object] = {}
+    for name, task in tasks.items():
+        if not isinstance(task, GazeTask):
+            task.hold(conf0)
+            initial[name] = task.get_target()
+    support.hold(conf0)
+    n = motion.n_samples
+    jac = {name: np.zeros((n, t.dim, robot.nv)) for name, t in tasks.items() if not isinstance(t, GazeTask)}
+    gaze = {name: t for name, t in tasks.items() if isinstance(t, GazeTask)}
+    rot = {name: np.zeros((n, 3, 3)) for name in gaze}
+    pos = {name: np.zeros((n, 3)) for name in gaze}
+    cam = {name: np.zeros((n, 6, robot.nv)) for name in gaze}
+    sup = np.zeros((n, support.dim, robot.nv))
+    for k in range(n):
+        conf = Configuration(robot, motion.configurations[k], data)
+        for name in jac:
+            jac[name][k] = tasks[name].compute_jacobian(conf)
+        for name, task in gaze.items():
+            placement = conf.frame_placement(task.frame_id)
+            rot[name][k], pos[name][k] = placement.rotation, placement.translation
+            cam[name][k] = conf.frame_jacobian(task.frame_id)
+        sup[k] = support.compute_jacobian(conf)
+    for name in jac:
+        jac[name] *= mask
+    for name in cam:
+        cam[name] *= mask
+    return PoolKinematics(tasks, initial, jac, rot, pos, cam, sup * mask)
+
+
+def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.ndarray:
+    """Estimate the world point gazed at by task ``name`` (3,) [m].
+
+    An active gaze task drives the image point s(t) of the gazed point exponentially to the image centre
+    (eq. 1 with s* = 0): s(t) = s(0) e^{−λt}. The point and λ are fitted to that model by least squares,
+    from starting points on the last optical axis at several depths; the best fit wins. For an inactive gaze
+    task the estimate is meaningless, and the selection does not rely on it.
+    """
+    rot_end, pos_end = kin.camera_rotations[name][-1], kin.camera_positions[name][-1]
+    axis = rot_end[:, 2]
+    times = motion.times_s
+    sqrt_w = np.sqrt(motion.weights_s)[:, None]
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        p_c = kin.camera_points(name, x[:3])
+        z = np.maximum(p_c[:, 2], MIN_DEPTH)
+        s = p_c[:, :2] / z[:, None]
+        model = s[0][None, :] * np.exp(-np.exp(x[3]) * times)[:, None]
+        return ((s - model) * sqrt_w).ravel()
+
+    best_cost, best_point = np.inf, pos_end + axis
+    for depth in (0.5, 1.0, 2.0, 4.0):
+        x0 = np.concatenate([pos_end + depth * axis, [0.0]])
+        try:
+            sol = least_squares(residuals, x0, method="lm", xtol=1e-12, ftol=1e-12, max_nfev=400)
+        except ValueError:
+            continue
+        if sol.cost < best_cost and kin.camera_points(name, sol.x[:3])[:, 2].min() > MIN_DEPTH:
+            best_cost, best_point = sol.cost, sol.x[:3]
+    return np.asarray(best_point)
+
+
+@dataclass
+class Candidate:
+    """A pool task as the selection sees it: its Jacobians along the motion and its own-space velocity."""
+
+    name: str
+    jacobian: np.ndarray  # (T, k, nv)
+    edot: np.ndarray  # (T, k) = J q̇: velocity of the task's error relative to its initial value
+    eta: float  # noise level of ∫‖ê̇‖² dt (score regulariser)
+
+
+def build_candidates(kin: PoolKinematics, motion: Motion, gaze_points: dict[str, np.ndarray]) -> dict[str, Candidate]:
+    out = {}
+    per_dof = motion.noise_energy_per_dof()
+    qdot_sq = np.sum(motion.velocities**2, axis=1)  # (T,)
+    for name in kin.tasks:
+        jac = kin.gaze_jacobian(name, gaze_points[name]) if name in gaze_points else kin.jacobians[name]
+        edot = np.einsum("tkn,tn->tk", jac, motion.velocities)
+        jac_sq = np.sum(jac**2, axis=(1, 2))  # (T,)
+        capacity = float(np.sum(motion.weights_s * jac_sq * qdot_sq))
+        noise = per_dof * float(np.mean(jac_sq))
+        out[name] = Candidate(name, jac, edot, noise + NEAR_ZERO_MOTION * capacity + 1e-300)
+    return out
+
+
+def _target(kin: PoolKinematics, name: str, fit: BehaviourFit, gaze_points: dict[str, np.ndarray]) -> list[float]:
+    """Fitted target s* = s(0) ⊕ (λ⁻¹ b) as a list (for gaze: the gazed point, image target at the centre)."""
+    task = kin.tasks[name]
+    if isinstance(task, GazeTask):
+        return task.target_to_list(GazeTarget(gaze_points[name], np.zeros(2)))
+    return task.target_to_list(task.retract(kin.initial_values[name], fit.displacement))
+
+
+class _Selection:
+    """Shared state of one analysis: motion, candidates, thresholds."""
+
+    def __init__(
+        self, motion: Motion, kin: PoolKinematics, gaze_points: dict[str, np.ndarray], epsilon: float | None
+    ) -> None:
+        self.motion, self.kin, self.gaze_points = motion, kin, dict(gaze_points)
+        self._spaces: dict[tuple[str, ...], RowSpace] = {}
+        self.candidates = build_candidates(kin, motion, self.gaze_points)
+        self.weights = motion.weights_s
+        self.motion_norm = motion.motion_norm()
+        self.per_dof = motion.noise_energy_per_dof()
+        self.floor = NUMERICAL_FLOOR * self.motion_norm
+        self.base = RowSpace(motion.velocities, motion.weights_s).added(kin.support)
+        self.n_free = int(round(np.sum(motion.velocities.any(axis=0))))
+        self.user_epsilon = epsilon
+
+    def epsilon(self, space: RowSpace) -> float:
+        """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise left in its complement."""
+        if self.user_epsilon is not None:
+            return self.user_epsilon
+        rank = float(np.mean(np.sum(np.any(space.basis != 0.0, axis=1), axis=1)))
+        return NOISE_SIGNIFICANCE * max(self.n_free - rank, 1.0) * self.per_dof + self.floor
+
+    def significant(self, reduction: float, dim: int) -> bool:
+        """Whether a task explains more motion than noise along ``dim`` directions would."""
+        return reduction > NOISE_SIGNIFICANCE * dim * self.per_dof + self.floor
+
+    def space_of(self, names: list[str]) -> RowSpace:
+        """Row space of the support and ``names`` (memoised per prefix; cleared when a gaze point changes)."""
+        key = tuple(names)
+        if key not in self._spaces:
+            parent = self.space_of(list(names[:-1])) if names else None
+            self._spaces[key] = self.base if parent is None else parent.added(self.candidates[names[-1]].jacobian)
+        return self._spaces[key]
+
+    def refine_gaze(self, names: list[str], gaze: str) -> RowSpace:
+        """Re-estimate the point gazed at by ``gaze`` so that the set ``names`` explains the most motion.
+
+        The row space of the gaze Jacobian depends on the gazed point; for the true set and the true point
+        q̇(t) lies in the stacked row space exactly (noiseless), so the point is refined by minimising the
+        residual ∫‖P q̇‖² dt over it (Levenberg–Marquardt from the image-trajectory estimate). The candidate is
+        updated when the refinement helps; the row space of ``names`` is returned.
+        """
+        others = self.space_of([n for n in names if n != gaze])
+        sqrt_w = np.sqrt(self.weights)[:, None]
+        velocities = self.motion.velocities
+
+        def residuals(point: np.ndarray) -> np.ndarray:
+            return (others.added(self.kin.gaze_jacobian(gaze, point)).residual * sqrt_w).ravel()
+
+        start = self.gaze_points[gaze]
+        before = others.added(self.candidates[gaze].jacobian)
+        sol = least_squares(residuals, start, method="lm", xtol=1e-10, ftol=1e-12, max_nfev=60)
+        if self.kin.camera_points(gaze, sol.x)[:, 2].min() > MIN_DEPTH and 2.0 * sol.cost < before.residual_norm():
+            self.gaze_points[gaze] = sol.x
+            jac = self.kin.gaze_jacobian(gaze, sol.x)
+            cand = self.candidates[gaze]
+            self.candidates[gaze] = Candidate(gaze, jac, np.einsum("tkn,tn->tk", jac, velocities), cand.eta)
+            self._spaces = {key: space for key, space in self._spaces.items() if gaze not in key}
+            return others.added(jac)
+        return before
+
+    def fit(self, name: str) -> BehaviourFit:
+        cand = self.candidates[name]
+        return fit_behaviour(cand.edot, self.motion.times_s, self.motion.weights_s, cand.eta)
+
+
+def _select_robust(sel: _Selection, pool: TaskPool) -> list[str]:
+    """Forward selection by explained motion, backward pruning, substitution by subsumed tasks."""
+    chosen: list[str] = []
+    space = sel.base
+    while space.residual_norm() > sel.epsilon(space) and len(chosen) < len(sel.candidates):
+        gains = {n: space.reduction(c.jacobian) for n, c in sel.candidates.items() if n not in chosen}
+        # largest explained motion; among (nearly) equal ones the smaller task
+        best = max(gains, key=lambda n: (round(gains[n] / max(max(gains.values()), 1e-300), 6), -sel.candidates[n].jacobian.shape[1]))
+        if not sel.significant(gains[best], sel.candidates[best].jacobian.shape[1]):
+            break
+        chosen.append(best)
+        space = space.added(sel.candidates[best].jacobian)
+        if best in sel.gaze_points:
+            space = sel.refine_gaze(chosen, best)
+    changed = True
+    while changed:
+        changed = False
+        for name in reversed(list(chosen)):
+            rest = [n for n in chosen if n != name]
+            rest_space = sel.space_of(rest)
+            if rest_space.residual_norm() <= sel.epsilon(rest_space):
+                chosen = rest
+                changed = True
+                break
+            for smaller in pool.subsumed_by(name):
+                if smaller in chosen or smaller not in sel.candidates:
+                    continue
+                swapped = [smaller if n == name else n for n in chosen]
+                if smaller in sel.gaze_points:
+                    swapped_space = sel.refine_gaze(swapped, smaller)
+                else:
+                    swapped_space = sel.space_of(swapped)
+                if swapped_space.residual_norm() <= sel.epsilon(swapped_space):
+                    chosen = swapped
+                    changed = True
+                    break
+            if changed:
+                break
+    return chosen
+
+
+def _compensated_fit(
+    sel: _Selection, chosen: list[str], fits: dict[str, BehaviourFit], name: str, space: RowSpace
+) -> BehaviourFit:
+    """Fit of task ``name`` on ê̇ = J_i P^A q̇ + J_i J_A⁺ ê̇_A (eq. 9), ê̇_A the fitted velocities of ``chosen``."""
+    motion = sel.motion
+    cand = sel.candidates[name]
+    motion_part = space.residual  # P^A q̇ (eq. 4)
+    if chosen:
+        support = sel.kin.support
+        jac_a = np.concatenate([support] + [sel.candidates[n].jacobian for n in chosen], axis=1)
+        edot_a = np.concatenate([np.zeros((motion.n_samples, support.shape[1]))] + [fits[n].fitted for n in chosen], axis=1)
+        motion_part = motion_part + np.einsum("tnm,tm->tn", np.linalg.pinv(jac_a, rcond=1e-10), edot_a)
+    edot = np.einsum("tkn,tn->tk", cand.jacobian, motion_part)
+    return fit_behaviour(edot, motion.times_s, motion.weights_s, cand.eta)
+
+
+def _select_paper(sel: _Selection) -> tuple[list[str], dict[str, BehaviourFit]]:
+    """Alg. 1: argmin of the normalised residue on the coupling-compensated motion (eq. 9)."""
+    chosen: list[str] = []
+    fits: dict[str, BehaviourFit] = {}
+    space = sel.base
+    while space.residual_norm() > sel.epsilon(space) and len(chosen) < len(sel.candidates):
+        trial = {n: _compensated_fit(sel, chosen, fits, n, space) for n in sel.candidates if n not in chosen}
+        best = min(trial, key=lambda n: trial[n].score)
+        chosen.append(best)
+        fits[best] = trial[best]
+        space = space.added(sel.candidates[best].jacobian)  # eq. (4)
+    return chosen, fits
+
+
+def _paper_fits(sel: _Selection, chosen: list[str]) -> dict[str, BehaviourFit]:
+    """The fits Alg. 1 made of each selected task, on the coupling-compensated motion (eq. 9)."""
+    fits: dict[str, BehaviourFit] = {}
+    for k, name in enumerate(chosen):
+        fits[name] = _compensated_fit(sel, chosen[:k], fits, name, sel.space_of(chosen[:k]))
+    return fits
+
+
+def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
+    """Recognise the active tasks of ``trajectory`` among ``pool`` (see the module docstring)."""
+    options = options or RecognitionOptions()
+    method = Method(options.method)
+    if options.epsilon is not None and not options.epsilon > 0.0:
+        msg = f"epsilon must be > 0, got {options.epsilon}"
+        raise TrajectoryError(msg)
+    robot = pool.robot
+    motion = prepare_motion(trajectory, robot, pool.support.frame_id, options.skip_ms)
+    kin = pool_kinematics(motion, pool)
+    gaze_points = {name: estimate_gaze_point(kin, name, motion) for name, t in kin.tasks.items() if isinstance(t, GazeTask)}
+    # selection on evenly spaced samples; reporting (fits, residuals) on every sample
+    step = max(1, int(np.ceil(motion.n_samples / SELECTION_SAMPLES)))
+    coarse = _Selection(motion.every(step), kin.every(step), gaze_points, options.epsilon)
+    if method is Method.PAPER:
+        chosen, _ = _select_paper(coarse)
+    else:
+        chosen = _select_robust(coarse, pool)
+    sel = _Selection(motion, kin, coarse.gaze_points, options.epsilon)
+    candidates, gaze_points = sel.candidates, sel.gaze_points
+    first_fits = {name: sel.fit(name) for name in candidates}
+    if method is Method.PAPER:
+        fits = _paper_fits(sel, chosen)
+    else:
+        fits = {name: first_fits[name] for name in chosen}
+
+    residual_norms = []
+    space = sel.base
+    for name in chosen:
+        space = space.added(candidates[name].jacobian)
+        residual_norms.append(space.residual_norm())
+    detected = []
+    for order, name in enumerate(chosen, start=1):
+        others = sel.space_of([n for n in chosen if n != name])
+        explained = others.residual_norm() - space.residual_norm()
+        own = sel.base.reduction(candidates[name].jacobian)
+        hold = own < HOLD_RATIO * max(explained, 0.0) or not sel.significant(own, candidates[name].jacobian.shape[1])
+        fit = fits[name]
+        target = kin.tasks[name].target_to_list(kin.initial_values[name]) if hold and name not in gaze_points else _target(kin, name, fit, gaze_points)
+        subsumes = [n for n in pool.subsumed_by(name) if n not in chosen]
+        detected.append(DetectedTask(name, order, fit.score, None if hold else fit.gain, target, hold, subsumes))
+
+    fits_for_plot = [
+        CandidateFit(name, motion.times_s, candidates[name].edot, first_fits[name].fitted, first_fits[name].score, name in chosen)
+        for name in candidates
+    ]
+    return RecognitionResult(
+        method=method,
+        tasks=detected,
+        motion_norm=sel.motion_norm,
+        residual_norms=residual_norms,
+        final_residual=residual_norms[-1] if residual_norms else sel.base.residual_norm(),
+        epsilon=sel.epsilon(space),
+        samples=motion.n_samples,
+        duration_s=motion.duration_s,
+        first_iteration_fits=fits_for_plot,
+    )
