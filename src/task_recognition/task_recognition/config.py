@@ -52,3 +52,18 @@ def as_vector(value: Any, size: int, where: str) -> "np.ndarray":
         msg = f"{where}: expected {size} finite numbers, got {value!r}"
         raise ConfigError(msg)
     return arr
+
+
+REPO_CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"  # the source tree's config/ (editable install)
+
+
+def config_file(name: str, package: str = "task_recognition") -> Path:
+    """``share/<package>/config/<name>`` of an install (colcon or pip, found through ``AMENT_PREFIX_PATH`` and
+    the interpreter's prefix), else the source tree's ``config/<name>``."""
+    from .robot import share_directories
+
+    for share in share_directories():
+        candidate = share / package / "config" / name
+        if candidate.is_file():
+            return candidate
+    return REPO_CONFIG_DIR / name

@@ -47,7 +47,6 @@ GAIN_BOUNDS = (0.02, 100.0)  # [1/s] search interval of the exponential-decrease
 NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
 NUMERICAL_FLOOR = 1e-9  # relative to ∫‖q̇‖² dt: residual considered exactly zero for noiseless data
 NEAR_ZERO_MOTION = 1e-6  # relative task-space motion below which a fit carries no evidence (score 1)
-HOLD_RATIO = 0.05  # own motion / explained motion below which a detected task is a *hold* task
 RANK_TOLERANCE = 1e-9  # relative eigenvalue below which a direction is already in the row space
 SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples (speed)
 
@@ -486,11 +485,9 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         residual_norms.append(space.residual_norm())
     detected = []
     for order, name in enumerate(chosen, start=1):
-        others = sel.space_of([n for n in chosen if n != name])
-        explained = others.residual_norm() - space.residual_norm()
-        own = sel.base.reduction(candidates[name].jacobian)
-        hold = own < HOLD_RATIO * max(explained, 0.0) or not sel.significant(own, candidates[name].jacobian.shape[1])
         fit = fits[name]
+        # a detected task whose own task-space motion is below the near-zero level keeps its initial value
+        hold = first_fits[name].energy < candidates[name].eta
         target = kin.tasks[name].target_to_list(kin.initial_values[name]) if hold and name not in gaze_points else _target(kin, name, fit, gaze_points)
         subsumes = [n for n in pool.subsumed_by(name) if n not in chosen]
         detected.append(DetectedTask(name, order, fit.score, None if hold else fit.gain, target, hold, subsumes))

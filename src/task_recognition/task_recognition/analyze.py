@@ -1,0 +1,90 @@
+"""``task-recognition analyze BAG``: offline reverse control of a rosbag2 recording (mcap or sqlite3).
+
+Prints a table like the paper's Tables II–VI (reference tasks when the bag carries ground truth, detected
+tasks, ∫‖q̇‖² dt, ∫‖P q̇‖² dt), or with ``--json`` one JSON object (:meth:`RecognitionResult.to_dict`).
+``--plot DIR`` writes the motion norm after each projection (Fig. 6) and the first-iteration fit of every
+candidate (Fig. 7/9) as PNG files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .bag import read_ground_truth, read_trajectory
+from .config import config_file
+from .errors import ConfigError
+from .pool import load_pool
+from .results import Method, RecognitionResult
+from .reverse_control import RecognitionOptions, recognize
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="task-recognition analyze", description=__doc__.splitlines()[0])
+    parser.add_argument("bag", type=Path, help="rosbag2 directory (mcap or sqlite3)")
+    parser.add_argument("--topic", default="/joint_states", help="JointState topic (default: %(default)s)")
+    parser.add_argument("--base-topic", default="/base_pose", help="base PoseStamped topic; absent → left-sole support (default: %(default)s)")
+    parser.add_argument("--pool", type=Path, default=None, help="task pool YAML (default: config/task_pool.yaml)")
+    parser.add_argument("--method", choices=[m.value for m in Method], default=Method.ROBUST.value)
+    parser.add_argument("--epsilon", type=float, default=None, help="termination threshold on ∫‖Pq̇‖² dt (default: estimated noise floor)")
+    parser.add_argument("--skip-ms", type=float, default=0.0, help="ignore the first milliseconds of the motion")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    parser.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write Fig. 6/7-style PNG plots to DIR")
+    return parser
+
+
+def format_table(result: RecognitionResult, truth: dict | None) -> str:
+    """The paper's Tables II–VI layout: reference | detected | ∫‖q̇‖² | ∫‖Pq̇‖²."""
+    reference = [t["name"] for t in sorted(truth.get("tasks", []), key=lambda t: t.get("order", 0))] if truth else []
+    detected = []
+    for task in result.tasks:
+        label = task.name + (" (hold)" if task.hold else f" (λ={task.gain:.3f})")
+        if task.subsumes:
+            label += f" ⊃ {','.join(task.subsumes)}"
+        detected.append(label)
+    rows = max(len(reference), len(detected), 1)
+    width_ref = max([len("Reference")] + [len(r) for r in reference])
+    width_det = max([len("Detected")] + [len(d) for d in detected])
+    lines = [f"{'Reference':<{width_ref}}  {'Detected':<{width_det}}  {'∫‖q̇‖²dt':>10}  {'∫‖Pq̇‖²dt':>10}"]
+    lines.append("-" * len(lines[0]))
+    for k in range(rows):
+        ref = reference[k] if k < len(reference) else ""
+        det = detected[k] if k < len(detected) else ""
+        norms = f"{result.motion_norm:>10.6g}  {result.final_residual:>10.3g}" if k == 0 else ""
+        lines.append(f"{ref:<{width_ref}}  {det:<{width_det}}  {norms}".rstrip())
+    verdict = ""
+    if truth:
+        same = sorted(reference) == sorted(result.names)
+        verdict = f"\nset {'matches' if same else 'DIFFERS from'} the reference"
+    header = (
+        f"method {result.method.value}: {result.samples} samples, {result.duration_s:.3f} s, "
+        f"ε = {result.epsilon:.3g}, residual after each projection: "
+        + ", ".join(f"{r:.3g}" for r in result.residual_norms)
+    )
+    return header + "\n" + "\n".join(lines) + verdict
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    if args.epsilon is not None and not args.epsilon > 0.0:
+        msg = f"--epsilon must be > 0, got {args.epsilon}"
+        raise ConfigError(msg)
+    if args.skip_ms < 0.0:
+        msg = f"--skip-ms must be >= 0, got {args.skip_ms}"
+        raise ConfigError(msg)
+    pool = load_pool(args.pool if args.pool is not None else config_file("task_pool.yaml"))
+    trajectory = read_trajectory(args.bag, topic=args.topic, base_topic=args.base_topic or None)
+    truth = read_ground_truth(args.bag)
+    result = recognize(trajectory, pool, RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms))
+    if args.plot is not None:
+        from .plots import write_plots
+
+        written = write_plots(result, args.plot)
+        if not args.json:
+            print(f"plots: {', '.join(str(p) for p in written)}")
+    if args.json:
+        print(json.dumps(result.to_dict()))
+    else:
+        print(format_table(result, truth))
+    return 0
