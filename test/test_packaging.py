@@ -12,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from conftest import PACKAGES, REPO_ROOT, WS_INSTALL
+REPO_ROOT = Path(__file__).resolve().parent.parent
+WS_INSTALL = REPO_ROOT / 'ros2_ws' / 'install'  # colcon install space of `make build`
+PACKAGES = ('task_recognition', 'sot_sim')
 
 # (package, executable, module providing main): the console_scripts of the two setup.py files.
 EXECUTABLES = [

@@ -45,7 +45,7 @@ from .trajectory import JointTrajectory
 
 GAIN_BOUNDS = (0.02, 100.0)  # [1/s] search interval of the exponential-decrease gain λ
 NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
-NUMERICAL_FLOOR = 1e-9  # relative to ∫‖q̇‖² dt: residual considered exactly zero for noiseless data
+NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integration drift of "noiseless" data
 NEAR_ZERO_MOTION = 1e-6  # relative task-space motion below which a fit carries no evidence (score 1)
 RANK_TOLERANCE = 1e-9  # relative eigenvalue below which a direction is already in the row space
 SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples (speed)
@@ -102,7 +102,9 @@ def fit_behaviour(edot: np.ndarray, times: np.ndarray, weights: np.ndarray, eta:
         return max(energy - float(amplitude @ amplitude) * norm, 0.0), amplitude
 
     grid = np.linspace(np.log(GAIN_BOUNDS[0]), np.log(GAIN_BOUNDS[1]), 48)
-    values = [residue_of(u)[0] for u in grid]
+    bases = np.exp(-np.exp(grid)[:, None] * times[None, :])  # (G, T)
+    projections = (bases * weights) @ edot  # (G, k)
+    values = energy - np.sum(projections**2, axis=1) / ((bases**2) @ weights)
     best = int(np.argmin(values))
     lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
     refined = minimize_scalar(lambda u: residue_of(u)[0], bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
@@ -145,10 +147,21 @@ class RowSpace:
         return w @ (eigvec * inv_sqrt[:, None, :])
 
     def reduction(self, jacobian: np.ndarray) -> float:
-        """How much ∫‖P q̇‖² dt would decrease if the rows of ``jacobian`` were projected out."""
-        directions = self._new_directions(jacobian)
-        coords = np.einsum("tnk,tn->tk", directions, self.residual)
-        return float(np.sum(self.weights * np.sum(coords**2, axis=1)))
+        """How much ∫‖P q̇‖² dt would decrease if the rows of ``jacobian`` (T, k, nv) were projected out.
+
+        With W = (I − QQᵀ) Jᵀ and r = P q̇ ⊥ Q: Wᵀ r = J r and WᵀW = J Jᵀ − (JQ)(JQ)ᵀ, so the decrease
+        (J r)ᵀ (WᵀW)⁺ (J r) needs no explicit W. Directions already in the row space have (J r)·v = 0, so a
+        Tikhonov term at the rank tolerance replaces the pseudo-inverse.
+        """
+        a = np.einsum("tkn,tn->tk", jacobian, self.residual)  # (T, k)
+        gram = jacobian @ np.swapaxes(jacobian, 1, 2)  # (T, k, k)
+        if self.basis.shape[2]:
+            jq = jacobian @ self.basis  # (T, k, r)
+            gram = gram - jq @ np.swapaxes(jq, 1, 2)
+        scale = np.trace(jacobian @ np.swapaxes(jacobian, 1, 2), axis1=1, axis2=2)
+        gram = gram + (RANK_TOLERANCE * np.maximum(scale, 1e-300))[:, None, None] * np.eye(gram.shape[1])
+        coords = np.linalg.solve(gram, a[:, :, None])[:, :, 0]
+        return float(np.sum(self.weights * np.einsum("tk,tk->t", a, coords)))
 
     def added(self, jacobian: np.ndarray) -> "RowSpace":
         """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
@@ -462,10 +475,13 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     robot = pool.robot
     motion = prepare_motion(trajectory, robot, pool.support.frame_id, options.skip_ms)
     kin = pool_kinematics(motion, pool)
-    gaze_points = {name: estimate_gaze_point(kin, name, motion) for name, t in kin.tasks.items() if isinstance(t, GazeTask)}
     # selection on evenly spaced samples; reporting (fits, residuals) on every sample
     step = max(1, int(np.ceil(motion.n_samples / SELECTION_SAMPLES)))
-    coarse = _Selection(motion.every(step), kin.every(step), gaze_points, options.epsilon)
+    coarse_motion, coarse_kin = motion.every(step), kin.every(step)
+    gaze_points = {
+        name: estimate_gaze_point(coarse_kin, name, coarse_motion) for name, t in kin.tasks.items() if isinstance(t, GazeTask)
+    }
+    coarse = _Selection(coarse_motion, coarse_kin, gaze_points, options.epsilon)
     if method is Method.PAPER:
         chosen, _ = _select_paper(coarse)
     else:

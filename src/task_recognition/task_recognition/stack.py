@@ -25,11 +25,18 @@ DEFAULT_DAMPING = 1e-6
 SUPPORT_GAIN = 10.0  # [1/s] the support task holds its initial placement; its error stays ~0
 
 
+SINGULAR_CUTOFF = 1e-10  # relative singular value below which a direction is treated as lost (conflict)
+
+
 def damped_pinv(matrix: np.ndarray, damping: float) -> np.ndarray:
-    """Damped least-squares inverse Aᵀ (A Aᵀ + μ² I)⁻¹ of a (k, n) matrix."""
-    gram = matrix @ matrix.T
-    gram[np.diag_indices_from(gram)] += damping**2
-    return np.linalg.solve(gram, matrix).T
+    """Damped least-squares inverse V diag(σ/(σ² + μ²)) Uᵀ of a (k, n) matrix.
+
+    Singular values below ``SINGULAR_CUTOFF · max(σ_max, 1)`` are dropped: in a conflict, J_i P^A keeps
+    round-off singular values that damping alone would amplify into motion disturbing the higher levels.
+    """
+    u, s, vt = np.linalg.svd(matrix, full_matrices=False)
+    keep = s > SINGULAR_CUTOFF * max(s.max(initial=0.0), 1.0)
+    return (vt.T * np.where(keep, s / (s**2 + damping**2), 0.0)) @ u.T
 
 
 @dataclass

@@ -1,0 +1,123 @@
+"""Record simulated scenarios to rosbag2 bags, without a ROS graph (``python -m sot_sim.record_all``).
+
+Each scenario is simulated (:func:`sot_sim.scenarios.simulate_scenario`) and written to ``<out>/motion_<id>/``
+with the topics the live ``sot_sim`` node publishes: ``/joint_states`` (32 actuated joints, position and
+velocity), ``/base_pose`` and ``/ground_truth`` (JSON). Stamps start at the fixed epoch :data:`T0_NS` and the
+content is deterministic, so regenerating a bag reproduces it bit for bit.
+
+``python -m sot_sim.record_all`` regenerates the nine paper motions in the repository's ``bags/paper``
+(``make bags``); ``ros2 run sot_sim record`` is the same command with ``--out`` defaulting to ``bags/paper``
+of the working directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from task_recognition.bag import STORAGES, BagWriter
+from task_recognition.errors import TaskRecognitionError
+
+from .scenarios import ScenarioRun, default_config_file, load_scenarios, simulate_scenario
+
+T0_NS = 1_700_000_000 * 1_000_000_000  # [ns] stamp of every motion's first sample
+REPO_BAGS = Path(__file__).resolve().parents[3] / "bags" / "paper"
+
+
+@dataclass(frozen=True)
+class RecordedBag:
+    """A bag written by :func:`record`."""
+
+    scenario: str
+    path: Path
+    samples: int
+    size_bytes: int
+
+
+def bag_directory(out: Path, scenario_id: str) -> Path:
+    """``<out>/motion_<id>``."""
+    return Path(out) / f"motion_{scenario_id}"
+
+
+def write_run(run: ScenarioRun, path: Path, joint_names: list[str], storage: str = "mcap", t0_ns: int = T0_NS) -> int:
+    """Write one simulated motion (ground truth first, then every sample); returns the number of samples."""
+    trajectory = run.trajectory(joint_names)
+    with BagWriter(path, storage=storage, overwrite=True) as bag:
+        bag.write_ground_truth(t0_ns, run.ground_truth_dict())
+        bag.write_trajectory(trajectory, t0_ns, velocities=run.joint_velocities())
+    return trajectory.n_samples
+
+
+def record(
+    scenario_ids: list[str] | None,
+    out: Path,
+    storage: str = "mcap",
+    duration_s: float | None = None,
+    rate_hz: float | None = None,
+    scenarios_file: Path | None = None,
+) -> list[RecordedBag]:
+    """Simulate ``scenario_ids`` (default: every scenario of the file) and write one bag per scenario."""
+    scenarios = load_scenarios(scenarios_file or default_config_file("scenarios.yaml"))
+    ids = list(scenario_ids) if scenario_ids else scenarios.ids
+    selected = [scenarios[sid] for sid in ids]  # unknown ids fail before anything is written
+    pool = scenarios.load_pool()
+    recorded = []
+    for scenario in selected:
+        run = simulate_scenario(scenario, pool, scenarios, duration_s=duration_s, rate_hz=rate_hz)
+        path = bag_directory(out, scenario.id)
+        samples = write_run(run, path, pool.robot.actuated_joints, storage)
+        size = sum(f.stat().st_size for f in path.iterdir())
+        recorded.append(RecordedBag(scenario.id, path, samples, size))
+    return recorded
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def parser(prog: str, default_out: Path) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=prog,
+        description="Simulate stack-of-tasks scenarios and write them to rosbag2 bags <out>/motion_<id>/ "
+        "(topics /joint_states, /base_pose, /ground_truth). No ROS graph is needed.",
+    )
+    p.add_argument("scenarios", nargs="*", metavar="ID", help="scenario ids (default: all of the scenarios file)")
+    p.add_argument("--out", type=Path, default=default_out, help=f"output directory (default: {default_out})")
+    p.add_argument("--storage", choices=STORAGES, default="mcap", help="bag storage (default: mcap)")
+    p.add_argument("--duration", type=_positive, default=None, help="motion duration [s] (default: the scenario's)")
+    p.add_argument("--rate", type=_positive, default=None, help="sampling rate [Hz] (default: the scenario's)")
+    p.add_argument("--scenarios-file", type=Path, default=None,
+                   help="scenario file (default: share/sot_sim/config/scenarios.yaml or the repository's config/)")
+    p.add_argument("--mocap", action="store_true",
+                   help="write the motions seen through simulated mocap instead (sot_sim.mocap.record_paper_mocap): "
+                   "<out>/calibration (static half-sitting) and <out>/motion_<id> with /mocap/bodies, the IK output on "
+                   "/joint_states + /base_pose and the ground truth (/ground_truth, /ground_truth/joint_states, "
+                   "/ground_truth/base_pose)")
+    p.add_argument("--seed", type=int, default=0, help="mocap noise seed (with --mocap; default 0)")
+    return p
+
+
+def main(argv: list[str] | None = None, prog: str = "record_all", default_out: Path = REPO_BAGS) -> int:
+    """Command line entry point; returns the exit status (1 with a one-line message on bad input)."""
+    args = parser(prog, default_out).parse_args(sys.argv[1:] if argv is None else argv)
+    if args.mocap:
+        from .mocap import main as mocap_main
+
+        return mocap_main([*args.scenarios, "--out", str(args.out), "--seed", str(args.seed)])
+    try:
+        recorded = record(args.scenarios, args.out, args.storage, args.duration, args.rate, args.scenarios_file)
+    except TaskRecognitionError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 1
+    for bag in recorded:
+        print(f"{bag.path}: scenario {bag.scenario}, {bag.samples} samples, {bag.size_bytes / 1024:.0f} KiB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

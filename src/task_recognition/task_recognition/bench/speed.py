@@ -1,0 +1,74 @@
+"""``task-recognition bench speed``: analysis time of a motion vs the time to compute the pool's Jacobians.
+
+The motion is paper motion 2b re-simulated for N samples at 200 Hz (500 by default: 2.5 s); the full 9-task pool
+is analysed with the robust method. ``floor_ms`` is the time of :func:`pool_kinematics` alone (every pool
+task's Jacobian at every sample — what any analysis must compute); both are medians of repeated runs in the
+same process. The growth table repeats this for 250/500/1000/2000 samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from ..config import config_file
+from ..motion import prepare_motion
+from ..pool import load_pool
+from ..results import Method
+from ..reverse_control import RecognitionOptions, pool_kinematics, recognize
+
+
+def _median_ms(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - start) * 1000.0)
+    return float(np.median(times))
+
+
+def measure(samples: int, repeats: int, scenario_id: str, method: Method) -> dict:
+    from sot_sim.scenarios import load_scenarios, simulate_scenario
+
+    scenarios = load_scenarios(config_file("scenarios.yaml"))
+    pool = load_pool(scenarios.pool_file)
+    scenario = scenarios[scenario_id]
+    run = simulate_scenario(scenario, pool, scenarios, duration_s=(samples - 1) / scenario.rate_hz)
+    trajectory = run.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
+    options = RecognitionOptions(method=method)
+    recognize(trajectory, pool, options)  # warm-up
+    motion = prepare_motion(trajectory, pool.robot, pool.support.frame_id)
+    return {
+        "samples": trajectory.n_samples,
+        "pool_size": len(pool.tasks),
+        "median_ms": _median_ms(lambda: recognize(trajectory, pool, options), repeats),
+        "floor_ms": _median_ms(lambda: pool_kinematics(motion, pool), repeats),
+    }
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="task-recognition bench speed", description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=11)
+    parser.add_argument("--scenario", default="2b")
+    parser.add_argument("--method", choices=[m.value for m in Method], default=Method.ROBUST.value)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    method = Method(args.method)
+    report = measure(args.samples, args.repeats, args.scenario, method)
+    report["method"] = method.value
+    report["ratio_to_floor"] = report["median_ms"] / report["floor_ms"]
+    report["growth"] = [measure(n, max(3, args.repeats // 2), args.scenario, method) for n in (250, 500, 1000, 2000)]
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    print(f"{report['samples']} samples, {report['pool_size']} tasks, method {method.value}: median {report['median_ms']:.1f} ms, "
+          f"Jacobian floor {report['floor_ms']:.1f} ms (ratio {report['ratio_to_floor']:.2f})")
+    print("| samples | median [ms] | floor [ms] | ms/sample |")
+    print("|---|---|---|---|")
+    for row in report["growth"]:
+        print(f"| {row['samples']} | {row['median_ms']:.1f} | {row['floor_ms']:.1f} | {row['median_ms'] / row['samples']:.3f} |")
+    return 0

@@ -1,0 +1,153 @@
+"""Properties of the reverse-control core: fitting (eq. 8), projection (eq. 4), selection (Alg. 1 / robust)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sot_sim.scenarios import load_scenarios, simulate_scenario
+from task_recognition.motion import estimate_position_noise, prepare_motion
+from task_recognition.results import Method
+from task_recognition.reverse_control import (
+    RecognitionOptions,
+    RowSpace,
+    estimate_gaze_point,
+    fit_behaviour,
+    pool_kinematics,
+    recognize,
+)
+
+
+@pytest.fixture(scope="module")
+def scenarios(config_dir_module):
+    return load_scenarios(config_dir_module / "scenarios.yaml")
+
+
+@pytest.fixture(scope="module")
+def config_dir_module():
+    from pathlib import Path
+
+    return Path(__file__).resolve().parents[2] / "config"
+
+
+@pytest.fixture(scope="module")
+def module_pool(scenarios):
+    return scenarios.load_pool()
+
+
+@pytest.fixture(scope="module")
+def runs(scenarios, module_pool):
+    """The nine paper motions, simulated once for the module."""
+    return {s.id: simulate_scenario(s, module_pool, scenarios) for s in scenarios}
+
+
+def trajectory_of(run, pool):
+    return run.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
+
+
+def test_fit_recovers_gain_and_amplitude_of_an_exact_exponential():
+    times = np.arange(400) * 0.005
+    weights = np.full(times.size, 0.005)
+    amplitude = np.array([0.3, -0.1, 0.05])
+    edot = np.exp(-2.7 * times)[:, None] * amplitude
+    fit = fit_behaviour(edot, times, weights, eta=1e-12)
+    assert fit.gain == pytest.approx(2.7, rel=1e-6)
+    np.testing.assert_allclose(fit.amplitude, amplitude, rtol=1e-6)
+    assert fit.score < 1e-6
+
+
+def test_fit_score_of_a_motionless_task_is_one_not_zero():
+    """A task that does not move gives no evidence: its normalised residue is 1, not 0/0 or 0."""
+    times = np.arange(200) * 0.005
+    fit = fit_behaviour(np.zeros((200, 3)), times, np.full(200, 0.005), eta=1e-8)
+    assert fit.score == pytest.approx(1.0)
+
+
+def test_fit_score_of_a_non_exponential_motion_is_large():
+    times = np.arange(400) * 0.005
+    edot = np.sin(2 * np.pi * times)[:, None] * np.array([0.2, 0.1])
+    fit = fit_behaviour(edot, times, np.full(400, 0.005), eta=1e-12)
+    assert fit.score > 0.5
+
+
+def test_position_noise_estimate_matches_white_noise_level():
+    rng = np.random.default_rng(3)
+    t = np.arange(1000) * 0.005
+    smooth = np.stack([0.3 * (1 - np.exp(-2 * t)), 0.1 * np.sin(t)], axis=1)
+    sigma = 1e-3
+    estimate = estimate_position_noise(smooth + rng.normal(0, sigma, smooth.shape))
+    np.testing.assert_allclose(estimate, sigma, rtol=0.15)
+    assert np.all(estimate_position_noise(smooth) < 1e-6)
+
+
+def test_projecting_the_true_set_cancels_the_motion_and_each_projection_decreases_it(runs, module_pool):
+    """q̇ lies in the row space of the active tasks (eq. 3): after projecting them all out (eq. 4) nothing is left."""
+    pool = module_pool
+    run = runs["1"]
+    motion = prepare_motion(trajectory_of(run, pool), pool.robot, pool.support.frame_id)
+    kin = pool_kinematics(motion, pool)
+    truth = [gt.name for gt in run.ground_truth]
+    gaze_point = np.array(next(gt.target for gt in run.ground_truth if gt.name == "gaze")[:3])
+    space = RowSpace(motion.velocities, motion.weights_s).added(kin.support)
+    norms = [space.residual_norm()]
+    for name in truth:
+        jac = kin.gaze_jacobian(name, gaze_point) if name == "gaze" else kin.jacobians[name]
+        space = space.added(jac)
+        norms.append(space.residual_norm())
+    assert norms[-1] < 1e-12 * motion.motion_norm()
+    assert all(b < a for a, b in zip(norms, norms[1:]))
+
+
+def test_gazed_point_is_recovered(runs, module_pool):
+    """The image-trajectory fit gives a first estimate; the row-space refinement makes it exact (noiseless)."""
+    pool = module_pool
+    run = runs["4a"]
+    motion = prepare_motion(trajectory_of(run, pool), pool.robot, pool.support.frame_id)
+    kin = pool_kinematics(motion, pool)
+    truth = np.array(next(gt.target for gt in run.ground_truth if gt.name == "gaze")[:3])
+    first = estimate_gaze_point(kin, "gaze", motion)
+    assert np.linalg.norm(first - truth) < 0.3  # [m] depth along the optical axis is weakly observable
+    result = recognize(trajectory_of(run, pool), pool)
+    gaze = next(t for t in result.tasks if t.name == "gaze")
+    assert np.linalg.norm(np.array(gaze.target[:3]) - truth) < 0.01
+
+
+@pytest.mark.parametrize("scenario_id", ["1", "2a", "2b", "3a", "3b", "4a", "4b", "5a", "5b"])
+def test_robust_method_finds_exactly_the_paper_set_with_gains_within_2_percent(runs, module_pool, scenario_id):
+    run = runs[scenario_id]
+    result = recognize(trajectory_of(run, module_pool), module_pool)
+    assert sorted(result.names) == sorted(gt.name for gt in run.ground_truth)
+    truth = {gt.name: gt for gt in run.ground_truth}
+    for task in result.tasks:
+        assert task.hold == truth[task.name].hold, task.name
+        if not task.hold:
+            assert task.gain == pytest.approx(truth[task.name].gain, rel=0.02), task.name
+    assert result.final_residual <= result.epsilon
+
+
+def test_screw_reports_the_grab_it_subsumes(runs, module_pool):
+    result = recognize(trajectory_of(runs["3b"], module_pool), module_pool)
+    screw = next(t for t in result.tasks if t.name == "right_screw")
+    assert screw.subsumes == ["right_grab"]
+
+
+def test_paper_method_runs_alg1_and_stops_at_the_threshold(runs, module_pool):
+    """Alg. 1 selects by normalised residue until ∫‖Pq̇‖² ≤ ε; its residual norms decrease."""
+    result = recognize(trajectory_of(runs["2a"], module_pool), module_pool, RecognitionOptions(method=Method.PAPER))
+    assert result.method is Method.PAPER
+    assert result.final_residual <= result.epsilon
+    assert all(b <= a * (1 + 1e-9) for a, b in zip(result.residual_norms, result.residual_norms[1:]))
+    assert "right_grab" in result.names
+
+
+def test_skipping_the_start_keeps_the_recognised_set(runs, module_pool):
+    result = recognize(trajectory_of(runs["2b"], module_pool), module_pool, RecognitionOptions(skip_ms=100.0))
+    assert sorted(result.names) == sorted(gt.name for gt in runs["2b"].ground_truth)
+    assert result.duration_s < runs["2b"].result.times_s[-1] - 0.09
+
+
+def test_base_is_reconstructed_from_the_support_foot_when_absent(runs, module_pool):
+    traj = trajectory_of(runs["2a"], module_pool)
+    traj.base_poses = None
+    result = recognize(traj, module_pool)
+    assert sorted(result.names) == sorted(gt.name for gt in runs["2a"].ground_truth)
