@@ -87,7 +87,8 @@ def parser(prog: str, default_out: Path) -> argparse.ArgumentParser:
         "(topics /joint_states, /base_pose, /ground_truth). No ROS graph is needed.",
     )
     p.add_argument("scenarios", nargs="*", metavar="ID", help="scenario ids (default: all of the scenarios file)")
-    p.add_argument("--out", type=Path, default=default_out, help=f"output directory (default: {default_out})")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output directory (default: {default_out}; with --mocap: bags/paper_mocap of the repository)")
     p.add_argument("--storage", choices=STORAGES, default="mcap", help="bag storage (default: mcap)")
     p.add_argument("--duration", type=_positive, default=None, help="motion duration [s] (default: the scenario's)")
     p.add_argument("--rate", type=_positive, default=None, help="sampling rate [Hz] (default: the scenario's)")
@@ -106,9 +107,11 @@ def main(argv: list[str] | None = None, prog: str = "record_all", default_out: P
     """Command line entry point; returns the exit status (1 with a one-line message on bad input)."""
     args = parser(prog, default_out).parse_args(sys.argv[1:] if argv is None else argv)
     if args.mocap:
-        from .mocap import main as mocap_main
+        from .mocap import REPO_MOCAP_BAGS, main as mocap_main
 
-        return mocap_main([*args.scenarios, "--out", str(args.out), "--seed", str(args.seed)])
+        out = args.out if args.out is not None else REPO_MOCAP_BAGS
+        return mocap_main([*args.scenarios, "--out", str(out), "--seed", str(args.seed)])
+    args.out = args.out if args.out is not None else default_out
     try:
         recorded = record(args.scenarios, args.out, args.storage, args.duration, args.rate, args.scenarios_file)
     except TaskRecognitionError as err:

@@ -25,8 +25,9 @@ from .trajectory import JointTrajectory, to_configurations
 
 NOISELESS_SIGMA_RAD = 1e-7  # below this estimated position noise, data are treated as exact
 NOISE_WINDOW = 11  # samples of the local cubic fit used to estimate the position noise
-SMOOTHING_WINDOW_S = 0.1  # Savitzky–Golay window for noisy data [s]
+SMOOTHING_WINDOWS_S = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)  # candidate Savitzky–Golay windows [s]
 SMOOTHING_ORDER = 3
+NOISE_TO_MOTION = 0.02  # the window is the shortest whose velocity-noise energy is below this share of the motion
 
 
 @dataclass
@@ -39,6 +40,7 @@ class Motion:
         configurations: q_t (T, nq).
         velocities: q̇_t (T, nv), locked joints zeroed.
         velocity_noise: estimated standard deviation of each velocity coordinate (nv,) [rad/s, m/s].
+        velocity_noise_cov: estimated covariance of the velocity noise (nv, nv).
         smoothed: whether Savitzky–Golay smoothing was used (noisy data).
     """
 
@@ -47,6 +49,7 @@ class Motion:
     configurations: np.ndarray
     velocities: np.ndarray
     velocity_noise: np.ndarray
+    velocity_noise_cov: np.ndarray
     smoothed: bool
 
     @property
@@ -63,7 +66,13 @@ class Motion:
             return self
         sums = np.add.reduceat(self.weights_s, np.arange(0, self.n_samples, step))
         return Motion(
-            self.times_s[::step], sums, self.configurations[::step], self.velocities[::step], self.velocity_noise, self.smoothed
+            self.times_s[::step],
+            sums,
+            self.configurations[::step],
+            self.velocities[::step],
+            self.velocity_noise,
+            self.velocity_noise_cov,
+            self.smoothed,
         )
 
     def motion_norm(self) -> float:
@@ -81,13 +90,52 @@ def estimate_position_noise(xi: np.ndarray) -> np.ndarray:
     The residual of a Savitzky–Golay smoother with centre coefficient h₀ has variance σ² (1 − h₀) for white
     noise; a median-absolute-deviation estimate makes it robust to the motion's own curvature.
     """
-    if xi.shape[0] < NOISE_WINDOW:
+    residual, h0 = _smoothing_residual(xi)
+    if residual is None:
         return np.zeros(xi.shape[1])
-    smooth = savgol_filter(xi, NOISE_WINDOW, SMOOTHING_ORDER, axis=0, mode="interp")
-    residual = (xi - smooth)[NOISE_WINDOW // 2 : -(NOISE_WINDOW // 2)]
-    h0 = savgol_coeffs(NOISE_WINDOW, SMOOTHING_ORDER)[NOISE_WINDOW // 2]
     mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     return 1.4826 * mad / np.sqrt(1.0 - h0)
+
+
+def estimate_position_noise_cov(xi: np.ndarray) -> np.ndarray:
+    """Covariance (n, n) of the position noise, from the same local-fit residual (noise is rarely isotropic:
+    IK spreads a body's measurement error over several joints)."""
+    residual, h0 = _smoothing_residual(xi)
+    if residual is None:
+        return np.zeros((xi.shape[1], xi.shape[1]))
+    return residual.T @ residual / (residual.shape[0] * (1.0 - h0))
+
+
+def _smoothing_residual(xi: np.ndarray) -> tuple[np.ndarray | None, float]:
+    if xi.shape[0] < 3 * NOISE_WINDOW:
+        return None, 0.0
+    smooth = savgol_filter(xi, NOISE_WINDOW, SMOOTHING_ORDER, axis=0, mode="interp")
+    h0 = float(savgol_coeffs(NOISE_WINDOW, SMOOTHING_ORDER)[NOISE_WINDOW // 2])
+    return (xi - smooth)[NOISE_WINDOW // 2 : -(NOISE_WINDOW // 2)], h0
+
+
+def smoothing_window(xi: np.ndarray, sigma_q: np.ndarray, period: float, source: str) -> tuple[int, np.ndarray]:
+    """Savitzky–Golay window (samples) and derivative (T, nv) for noisy tangent coordinates ``xi``.
+
+    The window is the shortest of :data:`SMOOTHING_WINDOWS_S` whose velocity-noise energy
+    Σⱼ (σⱼ ‖c‖)² · T (c: the derivative filter) is below :data:`NOISE_TO_MOTION` of the motion energy it
+    leaves; longer windows lose the start of fast exponentials, shorter ones drown slow tasks in noise.
+    """
+    n = xi.shape[0]
+    largest = n if n % 2 else n - 1
+    if largest <= SMOOTHING_ORDER + 1:
+        msg = f"{source}: {n} samples are too few to smooth noisy data"
+        raise TrajectoryError(msg)
+    duration = n * period
+    for window_s in SMOOTHING_WINDOWS_S:
+        window = min(max(SMOOTHING_ORDER + 2, int(round(window_s / period)) | 1), largest)
+        derivative = savgol_filter(xi, window, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp")
+        gain = np.linalg.norm(savgol_coeffs(window, SMOOTHING_ORDER, deriv=1, delta=period))
+        noise = float(np.sum((sigma_q * gain) ** 2)) * duration
+        motion = float(np.sum(derivative**2)) * period - noise
+        if noise <= NOISE_TO_MOTION * motion or window == largest:
+            break
+    return window, derivative
 
 
 def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame_id: int, skip_ms: float = 0.0) -> Motion:
@@ -109,17 +157,12 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
         configurations, weights = q_all[:-1], dt
         times = times[:-1]
         velocity_noise = np.zeros(model.nv)
+        velocity_noise_cov = np.zeros((model.nv, model.nv))
         smoothed = False
     else:
         period = float(np.median(dt))
-        window = max(SMOOTHING_ORDER + 2, int(round(SMOOTHING_WINDOW_S / period)) | 1)
-        if window > times.size:
-            window = times.size if times.size % 2 else times.size - 1
-        if window <= SMOOTHING_ORDER:
-            msg = f"{trajectory.source}: {times.size} samples are too few to smooth noisy data"
-            raise TrajectoryError(msg)
+        window, xi_dot = smoothing_window(xi, sigma_q, period, trajectory.source)
         xi_s = savgol_filter(xi, window, SMOOTHING_ORDER, axis=0, mode="interp")
-        xi_dot = savgol_filter(xi, window, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp")
         configurations = np.array([pin.integrate(model, q_ref, x) for x in xi_s])
         velocities = np.array(
             [pin.dIntegrate(model, q_ref, x, pin.ArgumentPosition.ARG1) @ xd for x, xd in zip(xi_s, xi_dot)]
@@ -127,6 +170,8 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
         weights = np.full(times.size, period)
         gain = np.linalg.norm(savgol_coeffs(window, SMOOTHING_ORDER, deriv=1, delta=period))
         velocity_noise = sigma_q * gain
+        mask = robot.controlled_mask
+        velocity_noise_cov = estimate_position_noise_cov(xi) * np.outer(mask, mask) * gain**2
         smoothed = True
     velocities = velocities * robot.controlled_mask
-    return Motion(times, weights, configurations, velocities, velocity_noise, smoothed)
+    return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed)

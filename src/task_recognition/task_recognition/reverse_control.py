@@ -45,6 +45,7 @@ from .trajectory import JointTrajectory
 
 GAIN_BOUNDS = (0.02, 100.0)  # [1/s] search interval of the exponential-decrease gain λ
 NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
+NOISE_FLOOR_FACTOR = 2.0  # ε = this many times the noise expected in the complement of the selected rows
 NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integration drift of "noiseless" data
 NEAR_ZERO_MOTION = 1e-6  # relative task-space motion below which a fit carries no evidence (score 1)
 RANK_TOLERANCE = 1e-9  # relative eigenvalue below which a direction is already in the row space
@@ -335,16 +336,26 @@ class _Selection:
         self.n_free = int(round(np.sum(motion.velocities.any(axis=0))))
         self.user_epsilon = epsilon
 
+    def complement_noise(self, space: RowSpace) -> float:
+        """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space:
+        Σ_t w_t (tr Σ − Σ_j q_jᵀ Σ q_j), with Σ the estimated velocity-noise covariance."""
+        cov = self.motion.velocity_noise_cov
+        inside = np.einsum("tnr,nm,tmr->t", space.basis, cov, space.basis) if space.basis.shape[2] else 0.0
+        return float(np.sum(self.weights * (np.trace(cov) - inside)))
+
     def epsilon(self, space: RowSpace) -> float:
-        """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise left in its complement."""
+        """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise expected in its complement."""
         if self.user_epsilon is not None:
             return self.user_epsilon
-        rank = float(np.mean(np.sum(np.any(space.basis != 0.0, axis=1), axis=1)))
-        return NOISE_SIGNIFICANCE * max(self.n_free - rank, 1.0) * self.per_dof + self.floor
+        return NOISE_FLOOR_FACTOR * self.complement_noise(space) + self.floor
 
     def significant(self, reduction: float, dim: int) -> bool:
         """Whether a task explains more motion than noise along ``dim`` directions would."""
         return reduction > NOISE_SIGNIFICANCE * dim * self.per_dof + self.floor
+
+    def dims(self, names: list[str]) -> int:
+        """Total task-space dimension of a set of tasks (the size of the explanation)."""
+        return sum(self.candidates[n].jacobian.shape[1] for n in names)
 
     def space_of(self, names: list[str]) -> RowSpace:
         """Row space of the support and ``names`` (memoised per prefix; cleared when a gaze point changes)."""
@@ -386,44 +397,58 @@ class _Selection:
         return fit_behaviour(cand.edot, self.motion.times_s, self.motion.weights_s, cand.eta)
 
 
-def _select_robust(sel: _Selection, pool: TaskPool) -> list[str]:
-    """Forward selection by explained motion, backward pruning, substitution by subsumed tasks."""
-    chosen: list[str] = []
-    space = sel.base
+def _forward(sel: _Selection, chosen: list[str]) -> list[str]:
+    """Add, while the residual is above the noise floor, the task whose rows explain most of it."""
+    chosen = list(chosen)
+    space = sel.space_of(chosen)
     while space.residual_norm() > sel.epsilon(space) and len(chosen) < len(sel.candidates):
         gains = {n: space.reduction(c.jacobian) for n, c in sel.candidates.items() if n not in chosen}
+        top = max(gains.values())
         # largest explained motion; among (nearly) equal ones the smaller task
-        best = max(gains, key=lambda n: (round(gains[n] / max(max(gains.values()), 1e-300), 6), -sel.candidates[n].jacobian.shape[1]))
+        best = max(gains, key=lambda n: (round(gains[n] / max(top, 1e-300), 6), -sel.candidates[n].jacobian.shape[1]))
         if not sel.significant(gains[best], sel.candidates[best].jacobian.shape[1]):
             break
         chosen.append(best)
-        space = space.added(sel.candidates[best].jacobian)
-        if best in sel.gaze_points:
-            space = sel.refine_gaze(chosen, best)
-    changed = True
-    while changed:
-        changed = False
-        for name in reversed(list(chosen)):
-            rest = [n for n in chosen if n != name]
-            rest_space = sel.space_of(rest)
-            if rest_space.residual_norm() <= sel.epsilon(rest_space):
-                chosen = rest
-                changed = True
-                break
-            for smaller in pool.subsumed_by(name):
-                if smaller in chosen or smaller not in sel.candidates:
-                    continue
-                swapped = [smaller if n == name else n for n in chosen]
-                if smaller in sel.gaze_points:
-                    swapped_space = sel.refine_gaze(swapped, smaller)
-                else:
-                    swapped_space = sel.space_of(swapped)
-                if swapped_space.residual_norm() <= sel.epsilon(swapped_space):
-                    chosen = swapped
-                    changed = True
-                    break
-            if changed:
-                break
+        space = sel.refine_gaze(chosen, best) if best in sel.gaze_points else sel.space_of(chosen)
+    return chosen
+
+
+def _prune_once(sel: _Selection, pool: TaskPool, chosen: list[str]) -> list[str] | None:
+    """One backward step, or None if there is none: drop a task when the motion it alone explains is at the
+    noise level; replace it by a task it subsumes when that loses no significant motion, or when the smaller
+    task completed by forward selection explains the motion to the noise floor with fewer task dimensions.
+    Every step lowers the total task dimension, so repeated steps terminate."""
+    current = sel.space_of(chosen).residual_norm()
+    for name in reversed(chosen):
+        dim = sel.candidates[name].jacobian.shape[1]
+        rest = [n for n in chosen if n != name]
+        if not sel.significant(sel.space_of(rest).residual_norm() - current, dim):
+            return rest
+        for smaller in pool.subsumed_by(name):
+            if smaller in chosen or smaller not in sel.candidates:
+                continue
+            swapped = [smaller if n == name else n for n in chosen]
+            space = sel.refine_gaze(swapped, smaller) if smaller in sel.gaze_points else sel.space_of(swapped)
+            if not sel.significant(space.residual_norm() - current, dim - sel.candidates[smaller].jacobian.shape[1]):
+                return swapped
+            # the smaller task may need another one to explain what the bigger one covered (head = gaze + CoM):
+            # keep the smaller explanation if it also reaches the noise floor with fewer task dimensions
+            completed = _forward(sel, swapped)
+            completed_space = sel.space_of(completed)
+            if sel.dims(completed) < sel.dims(chosen) and completed_space.residual_norm() <= sel.epsilon(completed_space):
+                return completed
+    return None
+
+
+def _select_robust(sel: _Selection, pool: TaskPool) -> list[str]:
+    """Forward selection by explained motion, then backward pruning and substitution, repeated to a fixed point."""
+    chosen: list[str] = []
+    seen: set[frozenset[str]] = set()
+    while frozenset(chosen) not in seen:
+        seen.add(frozenset(chosen))
+        chosen = _forward(sel, chosen)
+        while (pruned := _prune_once(sel, pool, chosen)) is not None:
+            chosen = pruned
     return chosen
 
 

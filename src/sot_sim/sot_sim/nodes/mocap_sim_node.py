@@ -6,6 +6,14 @@ placements of the tracked bodies as the mocap reports them (``^{W_C}R̂_{M_i}``,
 bodies. Frame k is stamped ``t_start + times_s[k]`` exactly. ``source: joint_states`` follows a live robot
 instead: one frame per ``joint_states`` message (with the latest ``base_pose``; without one, the left sole is
 kept at its reference placement), stamped like the message.
+
+End to end (``sot_sim → mocap_sim → mocap_ik → recognizer``), the robot's own topics are remapped out of the way so
+that ``joint_states`` carries the IK output the recognizer listens to::
+
+    ros2 run task_recognition recognizer
+    ros2 run task_recognition mocap_ik
+    ros2 run sot_sim mocap_sim --ros-args -p source:=joint_states -r joint_states:=truth/joint_states -r base_pose:=truth/base_pose
+    ros2 run sot_sim sot_sim --ros-args -p scenario:=2b -r joint_states:=truth/joint_states -r base_pose:=truth/base_pose -r ground_truth:=truth/ground_truth
 """
 
 from __future__ import annotations
@@ -16,7 +24,6 @@ import sys
 import numpy as np
 import pinocchio as pin
 
-from task_recognition.errors import ConfigError
 from task_recognition.nodes.common import (STREAM_QOS, ParamSpec, declare_parameters, help_text, joint_state_sample,
                                            pose_to_xyzquat, resolve_config_path, run_node)
 from task_recognition.trajectory import support_base_placement

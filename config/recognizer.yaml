@@ -1,0 +1,17 @@
+# Parameters of the `recognizer` node (task_recognition/nodes/recognizer.py; `recognizer --help` lists them
+# with their ranges). Override with `--ros-args -p name:=value` or `--params-file FILE`.
+/recognizer:
+  ros__parameters:
+    pool_file: task_pool.yaml      # relative: share/task_recognition/config/
+    method: robust                 # paper | robust
+    epsilon: 0.0                   # <= 0: automatic (noise floor); the paper used 0.07 (sim), 0.09 (mocap)
+    skip_ms: 0.0                   # [ms] start of each motion left out (paper: 100 ms on the real robot)
+    speed_threshold: 0.05          # [rad/s] a motion starts above this joint speed
+    settle_time_s: 0.5             # [s] ... and ends after this long below it
+    speed_window_s: 0.1            # [s] window of the joint-speed estimate
+    pre_roll_s: 0.05               # [s] kept before the trigger (the paper's motions are fastest at t = 0)
+    stream_timeout_s: 0.5          # [s] a motion ends when joint_states stop for this long
+    max_buffer_samples: 20000      # 100 s at 200 Hz
+    min_motion_samples: 20
+    auto_analyze: true
+    use_base_pose: true            # match base_pose to joint_states by stamp (else: from the support foot)

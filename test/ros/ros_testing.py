@@ -1,0 +1,113 @@
+"""Helpers of the ROS integration tests of the recognizer, replay and demo: node processes and an in-process
+listener on the test's own ROS domain (``ros_env``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+
+def start_node(module: str, env: dict[str, str], log: Path, args: list[str] | None = None,
+               ros_args: list[str] | None = None) -> subprocess.Popen:
+    """``python -m module args --ros-args ros_args`` in its own process group, stdout+stderr to ``log``."""
+    command = [sys.executable, "-m", module, *(args or [])] + (["--ros-args", *ros_args] if ros_args else [])
+    handle = open(log, "w", encoding="utf-8")  # noqa: SIM115 - the child keeps it; closed with the process
+    return subprocess.Popen(command, env=env, stdout=handle, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def stop(process: subprocess.Popen) -> int | None:
+    """SIGINT to the process group, then SIGKILL after 5 s; the exit code."""
+    if process.poll() is None:
+        try:
+            os.killpg(process.pid, signal.SIGINT)
+            process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=5)
+        except ProcessLookupError:
+            pass
+    return process.returncode
+
+
+@contextmanager
+def nodes(*processes: subprocess.Popen) -> Iterator[tuple[subprocess.Popen, ...]]:
+    try:
+        yield processes
+    finally:
+        for process in processes:
+            stop(process)
+
+
+class Listener:
+    """An rclpy node in the test process, on the domain of ``env``; collects messages per topic."""
+
+    def __init__(self, env: dict[str, str], name: str = "test_listener") -> None:
+        import rclpy
+
+        for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+            os.environ[key] = env[key]
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.messages: dict[str, list[Any]] = {}
+        self.arrivals: dict[str, list[float]] = {}
+
+    def subscribe(self, msg_type: Any, topic: str, qos: Any, raw: bool = False) -> None:
+        self.messages.setdefault(topic, [])
+        self.arrivals.setdefault(topic, [])
+
+        def callback(msg: Any) -> None:
+            self.messages[topic].append(msg)
+            self.arrivals[topic].append(time.monotonic())
+
+        self.node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def spin_for(self, duration_s: float) -> None:
+        self.spin_until(lambda: False, duration_s)
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 20.0) -> Any:
+        """Call a service once it is available; the response (None on timeout)."""
+        client = self.node.create_client(srv_type, name)
+        if not self.spin_until(client.service_is_ready, timeout_s):
+            return None
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout_s)
+        return future.result() if future.done() else None
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+@contextmanager
+def listener(env: dict[str, str]) -> Iterator[Listener]:
+    handle = Listener(env)
+    try:
+        yield handle
+    finally:
+        handle.close()
+
+
+def status_values(status: Any) -> dict[str, str]:
+    """``diagnostic_msgs/DiagnosticStatus`` key/values as a dict."""
+    return {kv.key: kv.value for kv in status.values}

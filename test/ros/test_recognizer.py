@@ -1,0 +1,111 @@
+"""The recognizer node with real processes over DDS: sot_sim → recognizer gives the scenario's task set on
+``~/detected_tasks`` and ``~/report``; ``~/analyze`` analyses on demand."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ros_testing import listener, nodes, start_node, status_values
+
+SIM = "sot_sim.nodes.sot_sim_node"
+RECOGNIZER = "task_recognition.nodes.recognizer"
+FAST_SIM = ["-p", "real_time:=false", "-p", "linger_s:=3.0"]  # publish the 3 s motion at once (stamps = sim time)
+
+
+def _qos():
+    from task_recognition.nodes.common import LATCHED_QOS
+
+    return LATCHED_QOS
+
+
+def test_sot_sim_to_recognizer_gives_the_scenario_task_set_and_a_late_subscriber_still_gets_it(
+        ros_env: dict, tmp_path: Path) -> None:
+    """Motion 2b streamed by sot_sim is segmented and analysed automatically: the detected set equals the
+    ground truth, each status carries order/score/gain/target/subsumes, the JSON report matches, and a
+    subscriber that joins after the result still receives it (reliable + transient_local)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import String
+
+    with listener(ros_env) as ros, nodes(start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log")):
+        ros.subscribe(DiagnosticArray, "/recognizer/detected_tasks", _qos())
+        ros.subscribe(String, "/recognizer/report", _qos())
+        ros.subscribe(String, "/ground_truth", _qos())
+        with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2b", *FAST_SIM])):
+            arrived = ros.spin_until(lambda: ros.messages["/recognizer/detected_tasks"] and
+                                     ros.messages["/recognizer/report"] and ros.messages["/ground_truth"], 25.0)
+        log = (tmp_path / "recognizer.log").read_text()
+        assert arrived, f"no result; recognizer log:\n{log[-1500:]}"
+        truth = json.loads(ros.messages["/ground_truth"][-1].data)
+        result = ros.messages["/recognizer/detected_tasks"][-1]
+        names = [status.name for status in result.status]
+        assert sorted(names) == sorted(task["name"] for task in truth["tasks"]), log[-1500:]
+        for status in result.status:
+            values = status_values(status)
+            assert set(values) >= {"order", "score", "gain", "target", "subsumes"}
+            assert int(values["order"]) >= 1 and float(values["score"]) >= 0.0
+            assert isinstance(json.loads(values["target"]), list)
+        assert sorted(int(status_values(s)["order"]) for s in result.status) == list(range(1, len(names) + 1))
+        report = json.loads(ros.messages["/recognizer/report"][-1].data)
+        assert [task["name"] for task in report["tasks"]] == [
+            s.name for s in sorted(result.status, key=lambda s: int(status_values(s)["order"]))]
+        assert report["segment"]["samples"] >= 100 and report["segment"]["end_reason"] in ("settled", "stream_stopped")
+
+        late = []
+        ros.node.create_subscription(DiagnosticArray, "/recognizer/detected_tasks", late.append, _qos())
+        assert ros.spin_until(lambda: bool(late), 10.0), "a late subscriber did not get the last result"
+        assert [s.name for s in late[0].status] == names
+
+
+def test_analyze_service_reports_the_last_motion_and_refuses_when_there_is_none(ros_env: dict, tmp_path: Path) -> None:
+    """With auto_analyze off nothing is published by itself; ~/analyze first answers success=false (no data),
+    then, after motion 2a, success=true with the detected names, which are also published."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_srvs.srv import Trigger
+
+    recognizer = start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log", ros_args=["-p", "auto_analyze:=false"])
+    with listener(ros_env) as ros, nodes(recognizer):
+        ros.subscribe(DiagnosticArray, "/recognizer/detected_tasks", _qos())
+        empty = ros.call(Trigger, "/recognizer/analyze", Trigger.Request())
+        assert empty is not None and not empty.success and "no motion" in empty.message
+        sim = start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM])
+        with nodes(sim):
+            assert ros.spin_until(lambda: sim.poll() is not None, 25.0), "sot_sim did not finish"
+        assert sim.returncode == 0
+        ros.spin_for(1.0)
+        assert ros.messages["/recognizer/detected_tasks"] == []  # auto_analyze is off
+        response = ros.call(Trigger, "/recognizer/analyze", Trigger.Request(), timeout_s=20.0)
+        log = (tmp_path / "recognizer.log").read_text()
+        assert response is not None and response.success, log[-1500:]
+        assert ros.spin_until(lambda: bool(ros.messages["/recognizer/detected_tasks"]), 5.0)
+        names = [s.name for s in ros.messages["/recognizer/detected_tasks"][-1].status]
+        assert sorted(names) == ["com", "right_grab", "two_feet"], log[-1500:]
+        assert response.message.startswith("detected: ") and all(name in response.message for name in names)
+
+
+def test_mocap_chain_sot_sim_mocap_sim_mocap_ik_recognizer_gives_the_scenario_task_set(
+        ros_env: dict, tmp_path: Path) -> None:
+    """sot_sim → mocap_sim (following joint_states) → mocap_ik → recognizer, all in their own processes
+    (the IK and its recognizer in namespace /mocap): the recognizer on the IK's joint angles finds the task set
+    of the simulated motion (2a)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    chain = [
+        start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log", ros_args=["-r", "__ns:=/mocap"]),
+        start_node("task_recognition.nodes.mocap_ik", ros_env, tmp_path / "mocap_ik.log",
+                   ros_args=["-r", "__ns:=/mocap", "-r", "mocap/bodies:=/mocap/bodies"]),
+        start_node("sot_sim.nodes.mocap_sim_node", ros_env, tmp_path / "mocap_sim.log",
+                   ros_args=["-p", "source:=joint_states"]),
+    ]
+    with listener(ros_env) as ros, nodes(*chain):
+        ros.subscribe(DiagnosticArray, "/mocap/recognizer/detected_tasks", _qos())
+        ready = ros.spin_until(lambda: ros.node.count_subscribers("/mocap/bodies") >= 1
+                               and ros.node.count_subscribers("/mocap/joint_states") >= 1
+                               and ros.node.count_subscribers("/joint_states") >= 1, 20.0)
+        assert ready, "\n".join(p.read_text()[-500:] for p in tmp_path.glob("*.log"))
+        with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM])):
+            arrived = ros.spin_until(lambda: bool(ros.messages["/mocap/recognizer/detected_tasks"]), 28.0)
+        logs = "\n".join(f"--- {p.name}\n" + p.read_text()[-700:] for p in tmp_path.glob("*.log"))
+        assert arrived, logs
+        names = sorted(s.name for s in ros.messages["/mocap/recognizer/detected_tasks"][-1].status)
+        assert names == ["com", "right_grab", "two_feet"], logs
