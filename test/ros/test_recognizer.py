@@ -68,7 +68,7 @@ def test_analyze_service_reports_the_last_motion_and_refuses_when_there_is_none(
         ros.subscribe(DiagnosticArray, "/recognizer/detected_tasks", _qos())
         empty = ros.call(Trigger, "/recognizer/analyze", Trigger.Request())
         assert empty is not None and not empty.success and "no motion" in empty.message
-        sim = start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM])
+        sim = start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", "-p", "real_time:=false"])
         with nodes(sim):
             assert ros.spin_until(lambda: sim.poll() is not None, 25.0), "sot_sim did not finish"
         assert sim.returncode == 0

@@ -397,12 +397,12 @@ class _Selection:
         return fit_behaviour(cand.edot, self.motion.times_s, self.motion.weights_s, cand.eta)
 
 
-def _forward(sel: _Selection, chosen: list[str]) -> list[str]:
+def _forward(sel: _Selection, chosen: list[str], exclude: frozenset[str] = frozenset()) -> list[str]:
     """Add, while the residual is above the noise floor, the task whose rows explain most of it."""
     chosen = list(chosen)
     space = sel.space_of(chosen)
-    while space.residual_norm() > sel.epsilon(space) and len(chosen) < len(sel.candidates):
-        gains = {n: space.reduction(c.jacobian) for n, c in sel.candidates.items() if n not in chosen}
+    while space.residual_norm() > sel.epsilon(space) and len(chosen) + len(exclude) < len(sel.candidates):
+        gains = {n: space.reduction(c.jacobian) for n, c in sel.candidates.items() if n not in chosen and n not in exclude}
         top = max(gains.values())
         # largest explained motion; among (nearly) equal ones the smaller task
         best = max(gains, key=lambda n: (round(gains[n] / max(top, 1e-300), 6), -sel.candidates[n].jacobian.shape[1]))
@@ -433,8 +433,8 @@ def _prune_once(sel: _Selection, pool: TaskPool, chosen: list[str]) -> list[str]
                 return swapped
             # the smaller task may need another one to explain what the bigger one covered (head = gaze + CoM):
             # keep the smaller explanation if it also reaches the noise floor with fewer task dimensions
-            completed = _forward(sel, swapped)
-            completed_space = sel.space_of(completed)
+            completed = _forward(sel, swapped, exclude=frozenset([name]))
+            completed_space = sel.refine_gaze(completed, smaller) if smaller in sel.gaze_points else sel.space_of(completed)
             if sel.dims(completed) < sel.dims(chosen) and completed_space.residual_norm() <= sel.epsilon(completed_space):
                 return completed
     return None

@@ -5,6 +5,10 @@ feasible targets, gains 0.5–5, random priorities, seeded) from :func:`sot_sim.
 noiseless. The truth of a motion is the set of its *identifiable* tasks: a task whose removal from the stack
 would not change the motion (:func:`sot_sim.scenarios.identifiable_tasks`) cannot be known from it and is not
 counted. Both methods run on the same motions.
+
+``--mocap`` observes every motion through the simulated motion-capture chain instead (eq. 10–12: mocap of the
+simulated robot, calibration on a static recording, per-frame IK) at three noise levels
+(0.5 mm / 0.25°, 1 mm / 0.5°, 2 mm / 1°, with the default occlusion rate) and reports the same figures per level.
 """
 
 from __future__ import annotations
@@ -109,22 +113,43 @@ def make_case(name: str, run, pool: TaskPool, scenarios) -> Case:
     return Case(name, truth, gains, targets)
 
 
-def analyse(case: Case, run, pool: TaskPool, methods: list[Method]) -> None:
-    trajectory = run.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
+MOCAP_LEVELS = ((0.0005, 0.25), (0.001, 0.5), (0.002, 1.0))  # (σ_p [m], σ_o [deg]) per body and axis
+
+
+def analyse(case: Case, run, pool: TaskPool, methods: list[Method], mocap: tuple[float, float] | None = None, seed: int = 0) -> None:
+    if mocap is None:
+        trajectory = run.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
+    else:
+        from sot_sim.mocap import MocapNoise, mocap_chain
+
+        noise = MocapNoise(position_std_m=mocap[0], orientation_std_deg=mocap[1])
+        trajectory = mocap_chain(run, noise=noise, seed=seed, robot=pool.robot)
     for method in methods:
         case.found[method.value] = recognize(trajectory, pool, RecognitionOptions(method=method))
 
 
 def format_report(report: dict) -> str:
     lines = []
+    sections = [("", report)] + [
+        (f"mocap {lv['position_std_mm']:g} mm / {lv['orientation_std_deg']:g}°: ", lv) for lv in report.get("mocap", [])
+    ]
+    for prefix, section in sections:
+        lines += _format_section(prefix, section)
+    lines.append(f"elapsed {report['elapsed_s']:.0f} s")
+    return "\n".join(lines)
+
+
+def _format_section(prefix: str, report: dict) -> list[str]:
+    lines = []
     for part in ("paper_motions", "random_stacks"):
         if part not in report:
             continue
-        lines.append(f"## {part.replace('_', ' ')} ({report[part]['robust']['cases']} motions)")
+        first = next(iter(report[part].values()))
+        lines.append(f"## {prefix}{part.replace('_', ' ')} ({first['cases']} motions)")
         lines.append("| method | exact sets | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
         lines.append("|---|---|---|---|---|---|")
-        for method in ("robust", "paper"):
-            s = report[part].get(method)
+        for method in report[part]:
+            s = report[part][method]
             if s is None:
                 continue
             g, p, r = s["gain_rel_error_pct"], s["target_position_error_mm"], s["target_orientation_error_deg"]
@@ -135,19 +160,19 @@ def format_report(report: dict) -> str:
                 f"| {fmt(p, 'median')} / {fmt(p, 'max')} | {fmt(r, 'median')} / {fmt(r, 'max')} |"
             )
         lines.append("")
-        lines.append("| task | " + " | ".join(f"{m} precision / recall" for m in ("robust", "paper")) + " |")
-        lines.append("|---|---|---|")
-        for name in report[part]["robust"]["per_task"]:
+        methods = list(report[part])
+        lines.append("| task | " + " | ".join(f"{m} precision / recall" for m in methods) + " |")
+        lines.append("|---|" + "---|" * len(methods))
+        for name in first["per_task"]:
             cells = []
-            for method in ("robust", "paper"):
+            for method in methods:
                 pt = report[part][method]["per_task"][name]
                 p = "–" if pt["precision"] is None else f"{pt['precision']:.3f}"
                 r = "–" if pt["recall"] is None else f"{pt['recall']:.3f}"
                 cells.append(f"{p} / {r} (n={pt['support']})")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
-    lines.append(f"elapsed {report['elapsed_s']:.0f} s")
-    return "\n".join(lines)
+    return lines
 
 
 def main(argv: list[str]) -> int:
@@ -156,6 +181,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--scenarios", default=None, help="scenario file (default: config/scenarios.yaml)")
     parser.add_argument("--methods", default="robust,paper", help="comma-separated (default: %(default)s)")
+    parser.add_argument("--mocap", action="store_true", help="observe the motions through the simulated mocap + IK chain")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     from sot_sim.scenarios import load_scenarios, random_stack, simulate_scenario
@@ -165,22 +191,27 @@ def main(argv: list[str]) -> int:
     scenarios = load_scenarios(args.scenarios or config_file("scenarios.yaml"))
     pool = load_pool(scenarios.pool_file)
     report: dict = {}
-    paper_cases = []
-    for scenario in scenarios:
-        run = simulate_scenario(scenario, pool, scenarios)
-        case = make_case(f"motion {scenario.id}", run, pool, scenarios)
-        analyse(case, run, pool, methods)
-        paper_cases.append(case)
-    report["paper_motions"] = {m.value: summarise(paper_cases, m, pool) for m in methods}
-    if args.count > 0:
-        rng = np.random.default_rng(args.seed)
-        random_cases = []
-        for k in range(args.count):
-            run = random_stack(rng, pool, scenario_id=f"r{k:03d}")
-            case = make_case(f"random {k:03d}", run, pool, None)
-            analyse(case, run, pool, methods)
-            random_cases.append(case)
-        report["random_stacks"] = {m.value: summarise(random_cases, m, pool) for m in methods}
+    levels: list[tuple[float, float] | None] = list(MOCAP_LEVELS) if args.mocap else [None]
+    runs = [(f"motion {sc.id}", simulate_scenario(sc, pool, scenarios), scenarios) for sc in scenarios]
+    rng = np.random.default_rng(args.seed)
+    random_runs = [(f"random {k:03d}", random_stack(rng, pool, scenario_id=f"r{k:03d}"), None) for k in range(args.count)]
+    for level in levels:
+        part: dict = {}
+        for label, batch in (("paper_motions", runs), ("random_stacks", random_runs)):
+            if not batch:
+                continue
+            cases = []
+            for k, (name, run, refs) in enumerate(batch):
+                case = make_case(name, run, pool, refs)
+                analyse(case, run, pool, methods, level, seed=args.seed + k)
+                cases.append(case)
+            part[label] = {m.value: summarise(cases, m, pool) for m in methods}
+        if level is None:
+            report.update(part)
+        else:
+            report.setdefault("mocap", []).append(
+                {"position_std_mm": level[0] * 1000.0, "orientation_std_deg": level[1], **part}
+            )
     report["elapsed_s"] = time.perf_counter() - start
     print(json.dumps(report, indent=1) if args.json else format_report(report))
     return 0
