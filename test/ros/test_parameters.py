@@ -13,7 +13,8 @@ import pytest
 from ros_testing import listener, nodes, start_node
 from task_recognition.config import load_yaml
 from task_recognition.nodes import recognizer, replay
-from task_recognition.nodes.common import REPO_CONFIG_DIR, load_defaults
+from task_recognition.config import REPO_CONFIG_DIR
+from task_recognition.nodes.common import load_defaults
 
 RECOGNIZER = "task_recognition.nodes.recognizer"
 SIM = "sot_sim.nodes.sot_sim_node"

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from task_recognition.calibration import CalibrationResult, MocapCalibration, calibrate
-from task_recognition.config import load_yaml, require
+from task_recognition.config import load_yaml, require, typed_fields
 from task_recognition.errors import ConfigError
 from task_recognition.mocap_ik import IKOptions, IKTrajectory, MocapIK, check_bodies, solve_recording
 from task_recognition.robot import RobotModel
@@ -74,19 +74,7 @@ class MocapNoise:
 
     @staticmethod
     def from_dict(doc: dict[str, Any], where: str) -> "MocapNoise":
-        defaults = MocapNoise()
-        values: dict[str, Any] = {}
-        unknown = sorted(set(doc) - set(defaults.__dataclass_fields__))
-        if unknown:
-            msg = f"{where}: unknown noise key {unknown[0]!r} (known: {', '.join(defaults.__dataclass_fields__)})"
-            raise ConfigError(msg)
-        for key in defaults.__dataclass_fields__:
-            value = doc.get(key, getattr(defaults, key))
-            try:
-                values[key] = type(getattr(defaults, key))(value)
-            except (TypeError, ValueError) as err:
-                msg = f"{where}: {key} has an invalid value {value!r}"
-                raise ConfigError(msg) from err
+        values = typed_fields(MocapNoise, doc, where)
         noise = MocapNoise(**values)
         noise.validate(where)
         return noise
@@ -282,11 +270,11 @@ def mocap_chain(run: "ScenarioRun", noise: MocapNoise | None = None, seed: int =
     from task_recognition.mocap_ik import load_ik_options
     from task_recognition.robot import load_robot
 
-    from .scenarios import default_config_file
+    from task_recognition.config import config_file
 
-    robot = robot if robot is not None else load_robot(default_config_file("robot.yaml"))
-    setup = load_mocap_setup(default_config_file("mocap.yaml"), robot)
-    options = load_ik_options(default_config_file("mocap_ik.yaml"))
+    robot = robot if robot is not None else load_robot(config_file("robot.yaml"))
+    setup = load_mocap_setup(config_file("mocap.yaml"), robot)
+    options = load_ik_options(config_file("mocap_ik.yaml"))
     result = mocap_chain_full(
         run.result.times_s, run.result.configurations, robot, setup, noise, seed, options, source=f"mocap of scenario {run.scenario.id}"
     )
@@ -370,15 +358,17 @@ def record_paper_mocap(out: Path, scenario_ids: list[str] | None = None, seed: i
     from task_recognition.calibration import save_calibration
     from task_recognition.mocap_ik import load_ik_options
 
-    from .scenarios import default_config_file, load_scenarios, simulate_scenario
+    from task_recognition.config import config_file
 
-    scenarios = load_scenarios(default_config_file("scenarios.yaml"))
+    from .scenarios import load_scenarios, simulate_scenario
+
+    scenarios = load_scenarios(config_file("scenarios.yaml"))
     ids = list(scenario_ids) if scenario_ids else scenarios.ids
     selected = [scenarios[sid] for sid in ids]
     pool = scenarios.load_pool()
     robot = pool.robot
-    setup = load_mocap_setup(default_config_file("mocap.yaml"), robot)
-    options = load_ik_options(default_config_file("mocap_ik.yaml"))
+    setup = load_mocap_setup(config_file("mocap.yaml"), robot)
+    options = load_ik_options(config_file("mocap_ik.yaml"))
     cal_path = Path(out) / CALIBRATION_BAG
     frames = record_calibration_bag(cal_path, robot, setup, seed, storage=storage)
     from task_recognition.calibration_cli import read_mocap_bag

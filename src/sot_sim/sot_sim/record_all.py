@@ -20,7 +20,9 @@ from pathlib import Path
 from task_recognition.bag import STORAGES, BagWriter
 from task_recognition.errors import TaskRecognitionError
 
-from .scenarios import ScenarioRun, default_config_file, load_scenarios, simulate_scenario
+from task_recognition.config import config_file
+
+from .scenarios import ScenarioRun, load_scenarios, simulate_scenario
 
 T0_NS = 1_700_000_000 * 1_000_000_000  # [ns] stamp of every motion's first sample
 REPO_BAGS = Path(__file__).resolve().parents[3] / "bags" / "paper"
@@ -59,7 +61,7 @@ def record(
     scenarios_file: Path | None = None,
 ) -> list[RecordedBag]:
     """Simulate ``scenario_ids`` (default: every scenario of the file) and write one bag per scenario."""
-    scenarios = load_scenarios(scenarios_file or default_config_file("scenarios.yaml"))
+    scenarios = load_scenarios(scenarios_file or config_file("scenarios.yaml"))
     ids = list(scenario_ids) if scenario_ids else scenarios.ids
     selected = [scenarios[sid] for sid in ids]  # unknown ids fail before anything is written
     pool = scenarios.load_pool()

@@ -39,7 +39,6 @@ from task_recognition.config import load_yaml, require
 from task_recognition.configuration import Configuration
 from task_recognition.errors import ConfigError, SolverError, TaskRecognitionError
 from task_recognition.pool import TaskPool, load_pool
-from task_recognition.robot import share_directories
 from task_recognition.stack import SimulationResult, StackLevel, StackOfTasks
 from task_recognition.tasks import Task
 from task_recognition.trajectory import JointTrajectory
@@ -623,11 +622,3 @@ def random_scenarios(seed: int, count: int, pool: TaskPool, **kwargs: Any) -> li
     return [random_stack(rng, pool, scenario_id=f"r{k:03d}", **kwargs).scenario for k in range(count)]
 
 
-def default_config_file(name: str) -> Path:
-    """``<name>`` of the shared config directory: ``share/sot_sim/config`` of an install (colcon or pip, found
-    through ``AMENT_PREFIX_PATH``/the venv prefix) if present, else the repository's top-level ``config/``."""
-    for share in share_directories():
-        candidate = share / "sot_sim" / "config" / name
-        if candidate.is_file():
-            return candidate
-    return Path(__file__).resolve().parents[3] / "config" / name

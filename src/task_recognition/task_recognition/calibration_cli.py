@@ -17,26 +17,12 @@ import numpy as np
 
 from .bag import open_bag
 from .calibration import calibrate, save_calibration
+from .config import config_file
 from .errors import BagError, ConfigError
 from .mocap_ik import load_tracked_bodies
-from .robot import load_robot, share_directories
+from .robot import load_robot
 
 MOCAP_TOPIC = "/mocap/bodies"
-REPO_CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
-
-
-def config_file(name: str) -> Path:
-    """``share/task_recognition/config/<name>`` of an install, else the repository's ``config/<name>``.
-
-    (The same lookup as ``task_recognition.nodes.common.config_file``, without importing ROS.)
-    """
-    for share in share_directories():
-        candidate = share / "task_recognition" / "config" / name
-        if candidate.is_file():
-            return candidate
-    return REPO_CONFIG_DIR / name
-
-
 def read_mocap_bag(path: str | Path, n_bodies: int, topic: str = MOCAP_TOPIC) -> tuple[np.ndarray, np.ndarray]:
     """Stamps (T,) [s, relative to the first frame] and poses (T, B, 7) ``[x, y, z, qx, qy, qz, qw]`` of a mocap topic."""
     times, frames = [], []

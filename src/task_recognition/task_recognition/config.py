@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from .errors import ConfigError
@@ -39,10 +40,30 @@ def require(doc: dict[str, Any], key: str, where: str) -> Any:
     return doc[key]
 
 
-def as_vector(value: Any, size: int, where: str) -> "np.ndarray":
-    """Convert a YAML list to a float vector of length ``size`` or raise a :class:`ConfigError`."""
-    import numpy as np
+def typed_fields(cls: type, doc: dict[str, Any], where: str, strict: bool = True) -> dict[str, Any]:
+    """Values for the fields of dataclass ``cls`` from mapping ``doc``, each coerced to its default's type.
 
+    Missing keys keep the default; with ``strict`` an unknown key is a :class:`ConfigError` naming it.
+    """
+    defaults = cls()
+    fields = list(defaults.__dataclass_fields__)
+    unknown = sorted(set(doc) - set(fields))
+    if strict and unknown:
+        msg = f"{where}: unknown key {unknown[0]!r} (known: {', '.join(fields)})"
+        raise ConfigError(msg)
+    values: dict[str, Any] = {}
+    for key in fields:
+        value = doc.get(key, getattr(defaults, key))
+        try:
+            values[key] = type(getattr(defaults, key))(value)
+        except (TypeError, ValueError) as err:
+            msg = f"{where}: {key} has an invalid value {value!r}"
+            raise ConfigError(msg) from err
+    return values
+
+
+def as_vector(value: Any, size: int, where: str) -> np.ndarray:
+    """Convert a YAML list to a float vector of length ``size`` or raise a :class:`ConfigError`."""
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as err:
@@ -67,3 +88,9 @@ def config_file(name: str, package: str = "task_recognition") -> Path:
         if candidate.is_file():
             return candidate
     return REPO_CONFIG_DIR / name
+
+
+def resolve_config_path(value: str, package: str = "task_recognition") -> Path:
+    """A user-given config file: absolute or ``~`` paths as they are, relative ones in the config directory."""
+    path = Path(value).expanduser()
+    return path if path.is_absolute() else config_file(value, package)

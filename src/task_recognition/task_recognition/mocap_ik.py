@@ -39,7 +39,7 @@ import pinocchio as pin
 from scipy.optimize import least_squares
 
 from .calibration import MocapCalibration
-from .config import load_yaml, require
+from .config import load_yaml, require, typed_fields
 from .configuration import Configuration
 from .errors import ConfigError, SolverError
 from .robot import RobotModel
@@ -107,15 +107,7 @@ class IKOptions:
     @staticmethod
     def from_parameters(params: dict[str, Any], where: str) -> "IKOptions":
         """Options from a parameter mapping (e.g. ``config/mocap_ik.yaml``'s ``ros__parameters``); unknown keys ignored."""
-        defaults = IKOptions()
-        values = {}
-        for key in defaults.__dataclass_fields__:
-            value = params.get(key, getattr(defaults, key))
-            try:
-                values[key] = type(getattr(defaults, key))(value)
-            except (TypeError, ValueError) as err:
-                msg = f"{where}: {key} has an invalid value {value!r}"
-                raise ConfigError(msg) from err
+        values = typed_fields(IKOptions, params, where, strict=False)
         options = IKOptions(**values)
         options.validate(where)
         return options

@@ -116,13 +116,15 @@ def solve_with_pink(robot: RobotModel, ik: MocapIK, targets_per_frame: list, q_s
 def run_bench(scenario_ids: list[str], duration_s: float, seed: int, with_pink: bool = True) -> IKBenchResult:
     """Run the benchmark on the paper scenarios ``scenario_ids`` (first ``duration_s`` seconds of each)."""
     from sot_sim.mocap import MocapNoise, load_mocap_setup, mocap_chain_full
-    from sot_sim.scenarios import default_config_file, load_scenarios, simulate_scenario
+    from sot_sim.scenarios import load_scenarios, simulate_scenario
 
-    scenarios = load_scenarios(default_config_file("scenarios.yaml"))
+    from ..config import config_file
+
+    scenarios = load_scenarios(config_file("scenarios.yaml"))
     pool = scenarios.load_pool()
     robot = pool.robot
-    setup = load_mocap_setup(default_config_file("mocap.yaml"), robot)
-    options: IKOptions = load_ik_options(default_config_file("mocap_ik.yaml"))
+    setup = load_mocap_setup(config_file("mocap.yaml"), robot)
+    options: IKOptions = load_ik_options(config_file("mocap_ik.yaml"))
     errors = {"noiseless": [], "noisy": []}
     pink_errors = {"noiseless": [], "noisy": []}
     times, pink_times, trf_times = [], [], []

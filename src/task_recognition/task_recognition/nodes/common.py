@@ -18,36 +18,14 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from ..bag import pose_to_xyzquat  # noqa: F401 - re-exported: geometry_msgs/Pose → [x, y, z, qx, qy, qz, qw]
-from ..config import load_yaml
+from ..config import config_file, load_yaml, resolve_config_path  # noqa: F401 - re-exported for the nodes
 from ..errors import ConfigError, TaskRecognitionError
 from ..results import RecognitionResult
-from ..robot import share_directories
-
-PACKAGE = "task_recognition"
-REPO_CONFIG_DIR = Path(__file__).resolve().parents[4] / "config"  # the repository's config/ (editable install)
-
-
-def config_file(name: str) -> Path:
-    """``share/task_recognition/config/<name>`` of an install found on ``AMENT_PREFIX_PATH``/the venv, else the
-    repository's ``config/<name>`` (running from the source tree)."""
-    for share in share_directories():
-        candidate = share / PACKAGE / "config" / name
-        if candidate.is_file():
-            return candidate
-    return REPO_CONFIG_DIR / name
-
-
-def resolve_config_path(value: str) -> Path:
-    """A user-given file parameter: absolute or ``~`` paths as they are, relative ones in the config dir."""
-    path = Path(value).expanduser()
-    return path if path.is_absolute() else config_file(value)
-
 
 # ----------------------------------------------------------------------------------------------------- QoS
 def _qos():

@@ -5,18 +5,17 @@ With the body Jacobian J_f (LOCAL), ė = Jlog6(dMf) J_f q̇ (pinocchio's notatio
 
 from __future__ import annotations
 
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from ..configuration import Configuration
 from ..robot import RobotModel
-from .se3 import offset_placement, placement_from_list, placement_to_list
+from .se3 import PlacementTargetMixin
 from .task import Task
 
 
-class PlacementTask(Task):
+class PlacementTask(PlacementTargetMixin, Task):
     """Position and orientation of ``frame`` in the world (6-D)."""
 
     dim = 6
@@ -39,21 +38,7 @@ class PlacementTask(Task):
         dMf = self.target.actInv(conf.frame_placement(self.frame_id))
         return pin.Jlog6(dMf) @ conf.frame_jacobian(self.frame_id)
 
-    def set_target(self, target: Any) -> None:
-        self.target = pin.SE3(target)
-
-    def get_target(self) -> pin.SE3:
-        return pin.SE3(self.target)
-
-    def retract(self, value: Any, delta: np.ndarray) -> pin.SE3:
-        return pin.SE3(value) * pin.exp6(np.asarray(delta, dtype=float))
-
-    def offset_target(self, value: Any, offset: dict[str, Any]) -> pin.SE3:
-        return offset_placement(pin.SE3(value), offset, f"task {self.name}")
-
     @property
     def subsumed_kinds(self) -> tuple[str, ...]:
         return ("position", "orientation", "gaze")
 
-    target_to_list = staticmethod(placement_to_list)
-    target_from_list = staticmethod(placement_from_list)

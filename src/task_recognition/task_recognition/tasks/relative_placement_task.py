@@ -6,18 +6,17 @@ is ``ν = J_f q̇ - Ad(fMref) J_ref q̇``, so J = Jlog6(dMf) (J_f - Ad(fMref) J_
 
 from __future__ import annotations
 
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from ..configuration import Configuration
 from ..robot import RobotModel
-from .se3 import offset_placement, placement_from_list, placement_to_list
+from .se3 import PlacementTargetMixin
 from .task import Task
 
 
-class RelativePlacementTask(Task):
+class RelativePlacementTask(PlacementTargetMixin, Task):
     """Placement of ``frame`` expressed in ``reference_frame`` (6-D)."""
 
     dim = 6
@@ -41,17 +40,3 @@ class RelativePlacementTask(Task):
         relative = conf.frame_jacobian(self.frame_id) - refMf.inverse().action @ conf.frame_jacobian(self.reference_id)
         return pin.Jlog6(self.target.actInv(refMf)) @ relative
 
-    def set_target(self, target: Any) -> None:
-        self.target = pin.SE3(target)
-
-    def get_target(self) -> pin.SE3:
-        return pin.SE3(self.target)
-
-    def retract(self, value: Any, delta: np.ndarray) -> pin.SE3:
-        return pin.SE3(value) * pin.exp6(np.asarray(delta, dtype=float))
-
-    def offset_target(self, value: Any, offset: dict[str, Any]) -> pin.SE3:
-        return offset_placement(pin.SE3(value), offset, f"task {self.name}")
-
-    target_to_list = staticmethod(placement_to_list)
-    target_from_list = staticmethod(placement_from_list)
