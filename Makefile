@@ -58,10 +58,12 @@ demo: build
 	$(WITH_ROS) cd $(ROOT) && $(PY) -m task_recognition.demo
 
 bags: build
-	$(WITH_ROS) cd $(ROOT) && $(PY) -m sot_sim.record_all
+	$(WITH_ROS) cd $(ROOT) && $(PY) -m sot_sim.record_all && $(PY) -m sot_sim.record_all --mocap \
+		&& $(VENV)/bin/task-recognition calibrate bags/paper_mocap/calibration
 
 bench: build
-	$(WITH_ROS) cd $(ROOT) && $(VENV)/bin/task-recognition bench accuracy && $(VENV)/bin/task-recognition bench speed
+	$(WITH_ROS) cd $(ROOT) && $(VENV)/bin/task-recognition bench accuracy && $(VENV)/bin/task-recognition bench speed \
+		&& $(VENV)/bin/task-recognition bench ik && $(VENV)/bin/task-recognition bench accuracy --mocap
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log
