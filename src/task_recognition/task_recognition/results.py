@@ -28,6 +28,7 @@ class DetectedTask:
         target: fitted target s*, as ``Task.target_to_list`` (for gaze: gazed point [m] then image target).
         hold: the task keeps its initial value (its own task-space motion is at the noise level).
         subsumes: pool tasks that this task makes redundant (e.g. ``right_screw`` subsumes ``right_grab``).
+        gazed_point: for a gaze task, the estimated world point it looks at [m]; None otherwise.
     """
 
     name: str
@@ -37,11 +38,12 @@ class DetectedTask:
     target: list[float]
     hold: bool = False
     subsumes: list[str] = field(default_factory=list)
+    gazed_point: list[float] | None = None
 
     def params(self) -> dict[str, Any]:
         out: dict[str, Any] = {"gain": self.gain, "target": self.target, "hold": self.hold}
-        if self.name == "gaze" or (len(self.target) == 5):
-            out["gazed_point"] = self.target[:3]
+        if self.gazed_point is not None:
+            out["gazed_point"] = self.gazed_point
         return out
 
 

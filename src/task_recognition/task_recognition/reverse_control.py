@@ -272,7 +272,7 @@ def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.nd
         p_c = kin.camera_points(name, x[:3])
         z = np.maximum(p_c[:, 2], MIN_DEPTH)
         s = p_c[:, :2] / z[:, None]
-        model = s[0][None, :] * np.exp(-np.exp(x[3]) * times)[:, None]
+        model = s[0][None, :] * np.exp(-np.exp(np.clip(x[3], -8.0, 8.0)) * times)[:, None]
         return ((s - model) * sqrt_w).ravel()
 
     best_cost, best_point = np.inf, pos_end + axis
@@ -531,7 +531,8 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         hold = first_fits[name].energy < candidates[name].eta
         target = kin.tasks[name].target_to_list(kin.initial_values[name]) if hold and name not in gaze_points else _target(kin, name, fit, gaze_points)
         subsumes = [n for n in pool.subsumed_by(name) if n not in chosen]
-        detected.append(DetectedTask(name, order, fit.score, None if hold else fit.gain, target, hold, subsumes))
+        gazed = [float(x) for x in gaze_points[name]] if name in gaze_points else None
+        detected.append(DetectedTask(name, order, fit.score, None if hold else fit.gain, target, hold, subsumes, gazed))
 
     fits_for_plot = [
         CandidateFit(name, motion.times_s, candidates[name].edot, first_fits[name].fitted, first_fits[name].score, name in chosen)
