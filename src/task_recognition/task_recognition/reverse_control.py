@@ -260,7 +260,7 @@ def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.nd
 
     An active gaze task drives the image point s(t) of the gazed point exponentially to the image centre
     (eq. 1 with s* = 0): s(t) = s(0) e^{−λt}. The point and λ are fitted to that model by least squares,
-    from starting points on the last optical axis at several depths; the best fit wins. For an inactive gaze
+    from the two best of several depths on the last optical axis; the better fit wins. For an inactive gaze
     task the estimate is meaningless, and the selection does not rely on it.
     """
     rot_end, pos_end = kin.camera_rotations[name][-1], kin.camera_positions[name][-1]
@@ -276,8 +276,10 @@ def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.nd
         return ((s - model) * sqrt_w).ravel()
 
     best_cost, best_point = np.inf, pos_end + axis
-    for depth in (0.5, 1.0, 2.0, 4.0):
-        x0 = np.concatenate([pos_end + depth * axis, [0.0]])
+    starts = [np.concatenate([pos_end + depth * axis, [0.0]]) for depth in (0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)]
+    start_costs = [float(np.sum(residuals(x0) ** 2)) for x0 in starts]
+    for k in np.argsort(start_costs)[:2]:  # Levenberg–Marquardt from the two best depths of the last optical axis
+        x0 = starts[k]
         try:
             sol = least_squares(residuals, x0, method="lm", xtol=1e-12, ftol=1e-12, max_nfev=400)
         except ValueError:
@@ -340,7 +342,9 @@ class _Selection:
         """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space:
         Σ_t w_t (tr Σ − Σ_j q_jᵀ Σ q_j), with Σ the estimated velocity-noise covariance."""
         cov = self.motion.velocity_noise_cov
-        inside = np.einsum("tnr,nm,tmr->t", space.basis, cov, space.basis) if space.basis.shape[2] else 0.0
+        if not cov.any():
+            return 0.0
+        inside = np.sum(space.basis * (cov @ space.basis), axis=(1, 2)) if space.basis.shape[2] else 0.0
         return float(np.sum(self.weights * (np.trace(cov) - inside)))
 
     def epsilon(self, space: RowSpace) -> float:
