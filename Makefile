@@ -40,8 +40,26 @@ $(PY):
 	  fi; \
 	fi
 
+# The pinocchio wheel links the system OpenMP runtime (libgomp1, not in minimal Debian images): as root
+# install it with apt-get, otherwise say what is missing.
+SYSTEM_LIBS := libgomp.so.1:libgomp1
+define check_system_libs
+	@for entry in $(SYSTEM_LIBS); do \
+	  lib=$${entry%%:*}; pkg=$${entry##*:}; \
+	  if ! /sbin/ldconfig -p 2>/dev/null | grep -q "$$lib"; then \
+	    if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	      echo "$$lib not found: installing $$pkg with apt-get"; \
+	      apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$pkg >/dev/null; \
+	    else \
+	      echo "error: $$lib not found: install $$pkg (sudo apt-get install $$pkg)" >&2; exit 1; \
+	    fi; \
+	  fi; \
+	done
+endef
+
 # Pinned dependencies, then both packages in editable mode (source edits show up without reinstalling).
 $(VENV_STAMP): $(ROOT)/requirements.txt $(foreach p,$(PACKAGES),$(ROOT)/src/$(p)/setup.py $(ROOT)/src/$(p)/setup.cfg) | $(PY)
+	$(check_system_libs)
 	$(PY) -c 'import pip, sys; sys.exit(tuple(map(int, pip.__version__.split(".")[:2])) < (21, 3))' \
 	  || $(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r $(ROOT)/requirements.txt

@@ -106,7 +106,7 @@ def _make_node_class():
             super().__init__(NODE_NAME)
             self.done = False
             self.exit_code = 0
-            p = declare_parameters(self, PARAMETERS)
+            p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
             self.params = p
             scenarios = load_scenarios(resolve_config_path(p["scenarios_file"] or "scenarios.yaml"))
             self.pool = scenarios.load_pool()

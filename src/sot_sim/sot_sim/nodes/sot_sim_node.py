@@ -89,7 +89,7 @@ def _make_node_class():
             super().__init__(NODE_NAME)
             self.done = False
             self.exit_code = 0
-            p = declare_parameters(self, PARAMETERS)
+            p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
             self.params = p
             scenarios_path = resolve_config_path(p["scenarios_file"] or "scenarios.yaml")
             scenarios = load_scenarios(scenarios_path)

@@ -60,7 +60,7 @@ def _make_node_class():
 
         def __init__(self) -> None:
             super().__init__(NODE_NAME)
-            p = declare_parameters(self, SPECS)
+            p = declare_parameters(self, SPECS, config_name=NODE_NAME)
             self.params = p
             self.robot = load_robot(resolve_config_path(p["robot"] or "robot.yaml"))
             if p["bodies"]:
