@@ -60,8 +60,6 @@ endef
 # Pinned dependencies, then both packages in editable mode (source edits show up without reinstalling).
 $(VENV_STAMP): $(ROOT)/requirements.txt $(foreach p,$(PACKAGES),$(ROOT)/src/$(p)/setup.py $(ROOT)/src/$(p)/setup.cfg) | $(PY)
 	$(check_system_libs)
-	$(PY) -c 'import pip, sys; sys.exit(tuple(map(int, pip.__version__.split(".")[:2])) < (21, 3))' \
-	  || $(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r $(ROOT)/requirements.txt
 	$(PY) -m pip install -q --no-deps $(foreach p,$(PACKAGES),-e $(ROOT)/src/$(p))
 	touch $@
