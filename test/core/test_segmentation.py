@@ -174,9 +174,9 @@ def test_empty_joint_list_is_refused() -> None:
 
 
 def test_base_poses_are_matched_to_joint_samples_by_stamp_whatever_their_arrival_order() -> None:
-    """Base poses given before or after their joint samples end up on the sample of the same stamp (the
-    settled last sample, whose pose is not there yet, takes the newest one); a segment with one sample lacking
-    its pose carries no base poses at all."""
+    """Base poses given before or after their joint samples end up on the sample of the same stamp (a segment
+    whose last pose is not there yet gets its poses once it is); a segment with one sample lacking its pose
+    carries no base poses at all."""
     rng = np.random.default_rng(5)
     times, positions, _, _ = exponential_motion(rng, 0.3, 1.0, 0.0)
     poses = np.zeros((times.size, 7))
@@ -190,9 +190,9 @@ def test_base_poses_are_matched_to_joint_samples_by_stamp_whatever_their_arrival
         if not k % 2:
             segmenter.add_base_pose(t, poses[k])
     segment = segmenter.last_segment
-    assert segment is not None and segment.trajectory.base_poses is not None
-    np.testing.assert_allclose(segment.trajectory.base_poses[:-1, 0], segment.trajectory.times_s[:-1])
-    assert segment.trajectory.base_poses[-1, 0] == segment.trajectory.times_s[-2]
+    assert segment is not None
+    assert segmenter.attach_base_poses(segment)
+    np.testing.assert_allclose(segment.trajectory.base_poses[:, 0], segment.trajectory.times_s)
 
     missing = MotionSegmenter(NAMES, PARAMS)
     for k, (t, q) in enumerate(zip(times, positions)):
@@ -220,9 +220,8 @@ def test_restarted_streams_keep_the_new_runs_base_poses_and_forget_the_old_ones(
 
 
 def test_segment_completed_before_its_base_poses_gets_them_once_they_arrive() -> None:
-    """Joint stream ahead of the base stream (a burst): the segment ends without base poses (its motion part
-    is not covered, so the rest-tail rule does not apply) and attach_base_poses completes it once they are in,
-    each on the sample of its stamp."""
+    """Joint stream ahead of the base stream (a burst): the segment ends without base poses and
+    attach_base_poses completes it once they are in, each on the sample of its stamp."""
     rng = np.random.default_rng(13)
     times, positions, _, _ = exponential_motion(rng, 0.3, 1.0, 0.0)
     poses = np.zeros((times.size, 7))

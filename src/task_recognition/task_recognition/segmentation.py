@@ -18,10 +18,11 @@ exponential-decrease tasks (eq. 1) move fastest at t = 0, the segment keeps a pr
 Base placements (when the source has them) arrive on their own stream: :meth:`MotionSegmenter.add_base_pose`
 keeps them in a second bounded buffer and each segment gets, per joint sample, the pose of the same stamp
 (within ``BASE_MATCH_TOLERANCE_S``); if any sample has none, the segment carries no base poses at all and the
-base is reconstructed from the support foot (:func:`~task_recognition.trajectory.to_configurations`). A motion
-that ended by settling is at rest over its settle tail, so tail samples whose poses have not arrived yet take
-the newest pose, provided that one is itself from the tail. When the joint stream runs ahead of the base
-stream (a burst), :meth:`MotionSegmenter.attach_base_poses` completes the segment once the poses are in.
+base is reconstructed from the support foot (:func:`~task_recognition.trajectory.to_configurations`). No pose is
+ever borrowed from another stamp: a "settled" exponential tail still moves (below the speed threshold), and a
+stale base pose there would be read as motion. When the joint stream runs ahead of the base stream (a burst, or
+the last samples of a motion), :meth:`MotionSegmenter.attach_base_poses` completes the segment once the poses
+are in.
 
 Nothing here knows about ROS: the recognizer node feeds stamped samples in and gets :class:`Segment`s out.
 """
@@ -266,19 +267,19 @@ class MotionSegmenter:
         if n < self.params.min_motion_samples:
             out.discarded = n
             return
-        segment = Segment(self._slice(start - self._first_index(), settled_from), self._trigger_s, reason,
+        segment = Segment(self._slice(start - self._first_index()), self._trigger_s, reason,
                           self._truncated, settled_from)
         self.last_segment = segment
         out.segment = segment
 
-    def _slice(self, begin: int, settled_from_s: float | None = None) -> JointTrajectory:
+    def _slice(self, begin: int) -> JointTrajectory:
         """Buffered samples from buffer position ``begin`` on, as a trajectory."""
         times = np.fromiter((self._times[k] for k in range(begin, len(self._times))), dtype=float)
         positions = np.array([self._positions[k] for k in range(begin, len(self._positions))])
-        return JointTrajectory(times, list(self.joint_names), positions, self._matching_base_poses(times, settled_from_s),
+        return JointTrajectory(times, list(self.joint_names), positions, self._matching_base_poses(times),
                                self.source)
 
-    def _matching_base_poses(self, times: np.ndarray, settled_from_s: float | None) -> np.ndarray | None:
+    def _matching_base_poses(self, times: np.ndarray) -> np.ndarray | None:
         """Base poses (T, 7) stamped like ``times`` (nearest within the tolerance), or None if one is missing."""
         if not self._base_times:
             return None
@@ -290,8 +291,6 @@ class MotionSegmenter:
         left = np.maximum(right - 1, 0)
         nearest = np.where(np.abs(base_times[left] - times) <= np.abs(base_times[right] - times), left, right)
         matched = np.abs(base_times[nearest] - times) <= BASE_MATCH_TOLERANCE_S
-        if settled_from_s is not None and base_times[-1] >= settled_from_s:
-            matched |= times > base_times[-1]  # the settled tail: the newest pose is a rest pose
         if not np.all(matched):
             return None
         poses = np.array(self._base_poses)[order]  # (B, 7)
@@ -300,7 +299,7 @@ class MotionSegmenter:
     def attach_base_poses(self, segment: Segment) -> bool:
         """Give ``segment`` its base poses if the base buffer now covers it; whether it has them."""
         if segment.trajectory.base_poses is None:
-            poses = self._matching_base_poses(segment.trajectory.times_s, segment.settled_from_s)
+            poses = self._matching_base_poses(segment.trajectory.times_s)
             if poses is not None:
                 segment.trajectory.base_poses = poses
         return segment.trajectory.base_poses is not None
