@@ -335,7 +335,6 @@ class _Selection:
         self.per_dof = motion.noise_energy_per_dof()
         self.floor = NUMERICAL_FLOOR * self.motion_norm
         self.base = RowSpace(motion.velocities, motion.weights_s).added(kin.support)
-        self.n_free = int(round(np.sum(motion.velocities.any(axis=0))))
         self.user_epsilon = epsilon
 
     def complement_noise(self, space: RowSpace) -> float:
