@@ -30,10 +30,15 @@ class Configuration:
         self._com: np.ndarray | None = None
         self._jcom: np.ndarray | None = None
         self._frame_jacobians: dict[int, np.ndarray] = {}
+        self._frame_placements: dict[int, pin.SE3] = {}
 
     def frame_placement(self, frame_id: int) -> pin.SE3:
-        """``oMf``: placement of frame ``frame_id`` in the world."""
-        return pin.SE3(self.data.oMf[frame_id])
+        """``oMf``: placement of frame ``frame_id`` in the world (a copy, shared by the tasks of this frame)."""
+        placement = self._frame_placements.get(frame_id)
+        if placement is None:
+            placement = pin.SE3(self.data.oMf[frame_id])
+            self._frame_placements[frame_id] = placement
+        return placement
 
     def frame_jacobian(self, frame_id: int) -> np.ndarray:
         """Body Jacobian of the frame (6, nv), ``pin.LOCAL``: maps q̇ to the frame twist [v; ω] in the frame."""

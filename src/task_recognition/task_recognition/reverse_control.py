@@ -49,6 +49,7 @@ NOISE_FLOOR_FACTOR = 2.0  # ε = this many times the noise expected in the compl
 NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integration drift of "noiseless" data
 NEAR_ZERO_MOTION = 1e-6  # relative task-space motion below which a fit carries no evidence (score 1)
 RANK_TOLERANCE = 1e-9  # relative eigenvalue below which a direction is already in the row space
+CHOLESKY_JITTER = 1e-13  # added to the unit-row Gram diagonal of the reporting factorisation
 SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples (speed)
 
 
@@ -138,12 +139,19 @@ class RowSpace:
         """Orthonormal directions (T, nv, k) that the rows of ``jacobian`` (T, k, nv) add to the basis."""
         w = np.swapaxes(jacobian, 1, 2)  # (T, nv, k)
         scale = np.sum(w**2, axis=(1, 2))  # (T,)
-        for _ in range(2):  # twice is enough (Kahan–Parlett)
-            if self.basis.shape[2]:
+        if self.basis.shape[2]:
+            for _ in range(2):  # twice is enough (Kahan–Parlett)
                 w = w - self.basis @ (np.swapaxes(self.basis, 1, 2) @ w)
         gram = np.swapaxes(w, 1, 2) @ w  # (T, k, k)
-        eigval, eigvec = np.linalg.eigh(gram)
-        keep = eigval > RANK_TOLERANCE * np.maximum(scale, 1e-300)[:, None]
+        floor = RANK_TOLERANCE * np.maximum(scale, 1e-300)  # (T,)
+        try:  # independent rows (the usual case): W L⁻ᵀ with G = L Lᵀ is orthonormal
+            chol = np.linalg.cholesky(gram)
+            if np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > floor[:, None]):
+                return np.swapaxes(np.linalg.solve(chol, np.swapaxes(w, 1, 2)), 1, 2)
+        except np.linalg.LinAlgError:
+            pass
+        eigval, eigvec = np.linalg.eigh(gram)  # rank-revealing path: drop directions already in the basis
+        keep = eigval > floor[:, None]
         inv_sqrt = np.where(keep, 1.0 / np.sqrt(np.where(keep, eigval, 1.0)), 0.0)
         return w @ (eigvec * inv_sqrt[:, None, :])
 
@@ -173,6 +181,34 @@ class RowSpace:
         coords = np.einsum("tnk,tn->tk", directions, self.residual)
         out.residual = self.residual - np.einsum("tnk,tk->tn", directions, coords)
         return out
+
+
+def prefix_residuals(
+    velocities: np.ndarray, weights: np.ndarray, blocks: list[np.ndarray], noise_cov: np.ndarray
+) -> tuple[list[float], float]:
+    """∫‖P q̇‖² dt after projecting out each prefix of ``blocks`` (Jacobians (T, k_i, nv), in order; eq. 4), and
+    the velocity noise expected in the complement of all of them (as :meth:`_Selection.complement_noise`).
+
+    One Cholesky factorisation G = L Lᵀ of the Gram matrix of all rows (rows scaled to unit norm) per sample:
+    with y = L⁻¹ J q̇, the motion explained by the first j rows is Σ_{i≤j} yᵢ². Same values as adding the
+    blocks one by one to a :class:`RowSpace`, at a fraction of the cost; used for reporting on every sample.
+    """
+    jac = np.concatenate(blocks, axis=1)  # (T, m, nv)
+    jac = jac / np.maximum(np.linalg.norm(jac, axis=2, keepdims=True), 1e-300)
+    gram = jac @ np.swapaxes(jac, 1, 2)  # (T, m, m)
+    gram[:, np.arange(gram.shape[1]), np.arange(gram.shape[1])] += CHOLESKY_JITTER
+    chol = np.linalg.cholesky(gram)  # LinAlgError if rows are dependent: the caller falls back to RowSpace
+    y = np.linalg.solve(chol, np.einsum("tmn,tn->tm", jac, velocities)[:, :, None])[:, :, 0]  # (T, m)
+    explained = np.cumsum(weights @ (y**2))  # (m,)
+    total = float(np.sum(weights * np.sum(velocities**2, axis=1)))
+    ends = np.cumsum([b.shape[1] for b in blocks]) - 1
+    norms = [max(total - float(explained[e]), 0.0) for e in ends]
+    noise = 0.0
+    if noise_cov.any():
+        proj = np.linalg.solve(gram, jac @ noise_cov @ np.swapaxes(jac, 1, 2))  # G⁻¹ J Σ Jᵀ
+        inside = np.trace(proj, axis1=1, axis2=2)
+        noise = float(np.sum(weights * (np.trace(noise_cov) - inside)))
+    return norms, noise
 
 
 @dataclass
@@ -281,7 +317,7 @@ def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.nd
     for k in np.argsort(start_costs)[:2]:  # Levenberg–Marquardt from the two best depths of the last optical axis
         x0 = starts[k]
         try:
-            sol = least_squares(residuals, x0, method="lm", xtol=1e-12, ftol=1e-12, max_nfev=400)
+            sol = least_squares(residuals, x0, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=200)  # refined later
         except ValueError:
             continue
         if sol.cost < best_cost and kin.camera_points(name, sol.x[:3])[:, 2].min() > MIN_DEPTH:
@@ -334,7 +370,7 @@ class _Selection:
         self.motion_norm = motion.motion_norm()
         self.per_dof = motion.noise_energy_per_dof()
         self.floor = NUMERICAL_FLOOR * self.motion_norm
-        self.base = RowSpace(motion.velocities, motion.weights_s).added(kin.support)
+        self._base: RowSpace | None = None
         self.user_epsilon = epsilon
 
     def complement_noise(self, space: RowSpace) -> float:
@@ -348,13 +384,52 @@ class _Selection:
 
     def epsilon(self, space: RowSpace) -> float:
         """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise expected in its complement."""
+        return self.epsilon_of_noise(self.complement_noise(space))
+
+    def epsilon_of_noise(self, complement_noise: float) -> float:
+        """ε from the noise expected in the complement of the selected rows (or the user's ε)."""
         if self.user_epsilon is not None:
             return self.user_epsilon
-        return NOISE_FLOOR_FACTOR * self.complement_noise(space) + self.floor
+        return NOISE_FLOOR_FACTOR * complement_noise + self.floor
 
     def significant(self, reduction: float, dim: int) -> bool:
         """Whether a task explains more motion than noise along ``dim`` directions would."""
         return reduction > NOISE_SIGNIFICANCE * dim * self.per_dof + self.floor
+
+    @property
+    def base(self) -> RowSpace:
+        """Row space of the support constraint alone (computed on first use)."""
+        if self._base is None:
+            self._base = RowSpace(self.motion.velocities, self.weights).added(self.kin.support)
+        return self._base
+
+    def unique_contributions(self, names: list[str]) -> dict[str, float]:
+        """For each task of ``names``: R(names without it) − R(names), the motion only it explains.
+
+        With G the Gram matrix of all selected rows (support first), β = G⁻¹ J q̇ the least-squares coefficients
+        and H = G⁻¹, removing block c raises the residual by β_cᵀ (H_cc)⁻¹ β_c at each sample — one inverse per
+        sample for all tasks, instead of one row space per removal. Falls back to row spaces if G is singular.
+        """
+        blocks = [self.kin.support] + [self.candidates[n].jacobian for n in names]
+        jac = np.concatenate(blocks, axis=1)
+        jac = jac / np.maximum(np.linalg.norm(jac, axis=2, keepdims=True), 1e-300)
+        gram = jac @ np.swapaxes(jac, 1, 2)
+        gram[:, np.arange(gram.shape[1]), np.arange(gram.shape[1])] += CHOLESKY_JITTER
+        try:
+            np.linalg.cholesky(gram)  # raises if rows are dependent somewhere
+            inverse = np.linalg.inv(gram)
+        except np.linalg.LinAlgError:
+            current = self.space_of(names).residual_norm()
+            return {n: self.space_of([m for m in names if m != n]).residual_norm() - current for n in names}
+        beta = np.einsum("tij,tj->ti", inverse, np.einsum("tmn,tn->tm", jac, self.motion.velocities))
+        out, start = {}, blocks[0].shape[1]
+        for name, block in zip(names, blocks[1:]):
+            sl = slice(start, start + block.shape[1])
+            b = beta[:, sl]
+            h = inverse[:, sl, sl]
+            out[name] = float(np.sum(self.weights * np.einsum("tk,tk->t", b, np.linalg.solve(h, b[:, :, None])[:, :, 0])))
+            start += block.shape[1]
+        return out
 
     def dims(self, names: list[str]) -> int:
         """Total task-space dimension of a set of tasks (the size of the explanation)."""
@@ -422,10 +497,11 @@ def _prune_once(sel: _Selection, pool: TaskPool, chosen: list[str]) -> list[str]
     task completed by forward selection explains the motion to the noise floor with fewer task dimensions.
     Every step lowers the total task dimension, so repeated steps terminate."""
     current = sel.space_of(chosen).residual_norm()
+    unique = sel.unique_contributions(chosen)
     for name in reversed(chosen):
         dim = sel.candidates[name].jacobian.shape[1]
         rest = [n for n in chosen if n != name]
-        if not sel.significant(sel.space_of(rest).residual_norm() - current, dim):
+        if not sel.significant(unique[name], dim):
             return rest
         for smaller in pool.subsumed_by(name):
             if smaller in chosen or smaller not in sel.candidates:
@@ -447,12 +523,14 @@ def _select_robust(sel: _Selection, pool: TaskPool) -> list[str]:
     """Forward selection by explained motion, then backward pruning and substitution, repeated to a fixed point."""
     chosen: list[str] = []
     seen: set[frozenset[str]] = set()
-    while frozenset(chosen) not in seen:
-        seen.add(frozenset(chosen))
+    while True:
         chosen = _forward(sel, chosen)
+        changed = False
         while (pruned := _prune_once(sel, pool, chosen)) is not None:
-            chosen = pruned
-    return chosen
+            chosen, changed = pruned, True
+        if not changed or frozenset(chosen) in seen:  # a fixed point (or a cycle: stop there)
+            return chosen
+        seen.add(frozenset(chosen))
 
 
 def _compensated_fit(
@@ -522,11 +600,14 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     else:
         fits = {name: first_fits[name] for name in chosen}
 
-    residual_norms = []
-    space = sel.base
-    for name in chosen:
-        space = space.added(candidates[name].jacobian)
-        residual_norms.append(space.residual_norm())
+    try:
+        norms, noise = prefix_residuals(
+            motion.velocities, motion.weights_s, [kin.support] + [candidates[n].jacobian for n in chosen], motion.velocity_noise_cov
+        )
+    except np.linalg.LinAlgError:  # dependent rows somewhere along the motion: the rank-revealing path
+        spaces = [sel.space_of(chosen[:k]) for k in range(len(chosen) + 1)]
+        norms, noise = [space.residual_norm() for space in spaces], sel.complement_noise(spaces[-1])
+    residual_norms = norms[1:]
     detected = []
     for order, name in enumerate(chosen, start=1):
         fit = fits[name]
@@ -546,8 +627,8 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         tasks=detected,
         motion_norm=sel.motion_norm,
         residual_norms=residual_norms,
-        final_residual=residual_norms[-1] if residual_norms else sel.base.residual_norm(),
-        epsilon=sel.epsilon(space),
+        final_residual=norms[-1],
+        epsilon=sel.epsilon_of_noise(noise),
         samples=motion.n_samples,
         duration_s=motion.duration_s,
         first_iteration_fits=fits_for_plot,

@@ -28,7 +28,7 @@ class PlacementTask(PlacementTargetMixin, Task):
         self.target = pin.SE3.Identity()
 
     def current_value(self, conf: Configuration) -> pin.SE3:
-        return conf.frame_placement(self.frame_id)
+        return pin.SE3(conf.frame_placement(self.frame_id))
 
     def compute_error(self, conf: Configuration) -> np.ndarray:
         dMf = self.target.actInv(conf.frame_placement(self.frame_id))
