@@ -10,12 +10,26 @@ import time
 from pathlib import Path
 
 
+def _ancestors() -> set[int]:
+    """This process and its ancestors (whatever started the test suite may carry the same domain id)."""
+    pids, pid = set(), os.getpid()
+    while pid > 1:
+        pids.add(pid)
+        try:
+            pid = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            break
+    return pids
+
+
 def processes_on_domain(domain: str) -> list[str]:
-    """Command lines of the processes (other than this one) whose environment has ROS_DOMAIN_ID=domain."""
+    """Command lines of the processes (other than this one and its ancestors) whose environment has
+    ROS_DOMAIN_ID=domain."""
     found = []
     needle = f"ROS_DOMAIN_ID={domain}".encode()
+    skip = _ancestors()
     for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+        if not entry.name.isdigit() or int(entry.name) in skip:
             continue
         try:
             if needle in (entry / "environ").read_bytes().split(b"\0"):

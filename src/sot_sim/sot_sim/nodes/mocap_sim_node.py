@@ -25,14 +25,13 @@ import numpy as np
 import pinocchio as pin
 
 from task_recognition.nodes.common import (STREAM_QOS, ParamSpec, declare_parameters, help_text, joint_state_sample,
-                                           pose_to_xyzquat, resolve_config_path, run_node)
+                                           pose_array_msg, pose_to_xyzquat, resolve_config_path, run_node)
 from task_recognition.trajectory import support_base_placement
 
-from sot_sim.mocap import MocapNoise, MocapSimulator, load_mocap_setup
+from sot_sim.mocap import MOCAP_FRAME, MocapNoise, MocapSimulator, load_mocap_setup
 from sot_sim.scenarios import load_scenarios, simulate_scenario
 
 NODE_NAME = "mocap_sim"
-MOCAP_FRAME = "mocap"
 SUMMARY = ("Simulated motion capture: publishes the tracked bodies' placements (geometry_msgs/PoseArray) on "
            "mocap/bodies, seen through unknown mocap frames with noise and occlusions.")
 SUPPORT_FRAME = "left_sole_link"
@@ -76,21 +75,6 @@ def noise_from_parameters(default: MocapNoise, p: dict) -> MocapNoise:
             setattr(noise, key, float(p[key]))
     noise.validate(f"{NODE_NAME} parameters")
     return noise
-
-
-def pose_array_msg(stamp, poses: np.ndarray, frame_id: str = MOCAP_FRAME):
-    """``geometry_msgs/PoseArray`` from poses (B, 7) ``[x, y, z, qx, qy, qz, qw]`` (NaN rows kept)."""
-    from geometry_msgs.msg import Pose, PoseArray
-
-    msg = PoseArray()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    for row in poses:
-        pose = Pose()
-        p, o = pose.position, pose.orientation
-        p.x, p.y, p.z, o.x, o.y, o.z, o.w = (float(v) for v in row)
-        msg.poses.append(pose)
-    return msg
 
 
 def _make_node_class():
@@ -163,7 +147,7 @@ def _make_node_class():
                     q[:7] = pin.SE3ToXYZQUAT(self._support_base(q))
             if self.t0 is None:
                 self.t0 = t_s
-            self.pub.publish(pose_array_msg(msg.header.stamp, self.simulator.frame(q, t_s - self.t0)))
+            self.pub.publish(pose_array_msg(msg.header.stamp, self.simulator.frame(q, t_s - self.t0), MOCAP_FRAME))
 
         def _support_base(self, q: np.ndarray) -> pin.SE3:
             fid = self.robot.frame_id(SUPPORT_FRAME)
@@ -204,7 +188,7 @@ def _make_node_class():
                 k = self.frame
                 stamp = (self.start_time + Duration(nanoseconds=int(round((times[k] - times[0]) * 1e9)))).to_msg()
                 q = self.run.result.configurations[k]
-                self.pub.publish(pose_array_msg(stamp, self.simulator.frame(q, times[k] - times[0])))
+                self.pub.publish(pose_array_msg(stamp, self.simulator.frame(q, times[k] - times[0]), MOCAP_FRAME))
                 self.frame += 1
             if self.frame >= times.size:
                 if self.params["loop"]:

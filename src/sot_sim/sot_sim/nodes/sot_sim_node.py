@@ -19,10 +19,9 @@ import json
 import sys
 import time
 
-from task_recognition.bag import WORLD_FRAME
 from task_recognition.errors import ConfigError
-from task_recognition.nodes.common import (LATCHED_QOS, STREAM_QOS, ParamSpec, declare_parameters, help_text,
-                                           resolve_config_path, run_node)
+from task_recognition.nodes.common import (LATCHED_QOS, STREAM_QOS, ParamSpec, declare_parameters, help_text, joint_state_msg,
+                                           pose_stamped_msg, resolve_config_path, run_node)
 from task_recognition.pool import load_pool
 
 from sot_sim.scenarios import load_scenarios, simulate_scenario
@@ -49,30 +48,6 @@ PARAMETERS = (
     ParamSpec("linger_s", float, "stay up this long after the motion [s], serving the latched ground truth",
               low=0.0, high=3600.0, read_only=True),
 )
-
-
-def joint_state_msg(stamp, names: list[str], positions, velocities):
-    """``sensor_msgs/JointState`` of one sample."""
-    from sensor_msgs.msg import JointState
-
-    msg = JointState()
-    msg.header.stamp = stamp
-    msg.name = list(names)
-    msg.position = [float(x) for x in positions]
-    msg.velocity = [float(x) for x in velocities]
-    return msg
-
-
-def pose_stamped_msg(stamp, xyzquat, frame_id: str = WORLD_FRAME):
-    """``geometry_msgs/PoseStamped`` from ``[x, y, z, qx, qy, qz, qw]``."""
-    from geometry_msgs.msg import PoseStamped
-
-    msg = PoseStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    p, o = msg.pose.position, msg.pose.orientation
-    p.x, p.y, p.z, o.x, o.y, o.z, o.w = (float(v) for v in xyzquat)
-    return msg
 
 
 def _make_node_class():

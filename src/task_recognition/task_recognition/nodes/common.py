@@ -22,7 +22,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..bag import pose_to_xyzquat  # noqa: F401 - re-exported: geometry_msgs/Pose → [x, y, z, qx, qy, qz, qw]
+from ..bag import WORLD_FRAME, pose_to_xyzquat  # noqa: F401 - re-exported: geometry_msgs/Pose → [x, y, z, qx, qy, qz, qw]
 from ..config import config_file, load_yaml, resolve_config_path  # noqa: F401 - re-exported for the nodes
 from ..errors import ConfigError, TaskRecognitionError
 from ..results import RecognitionResult
@@ -325,3 +325,43 @@ def ground_truth_names(text: str) -> tuple[str, list[str]]:
         return str(doc.get("scenario", "")), [str(task["name"]) for task in doc.get("tasks", [])]
     except (ValueError, TypeError, KeyError, AttributeError):
         return "", []
+
+
+# ------------------------------------------------------------------------------- outgoing messages
+def joint_state_msg(stamp, names: list[str], positions, velocities):
+    """``sensor_msgs/JointState`` of one sample."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = [float(x) for x in positions]
+    msg.velocity = [float(x) for x in velocities]
+    return msg
+
+
+def pose_stamped_msg(stamp, xyzquat, frame_id: str = WORLD_FRAME):
+    """``geometry_msgs/PoseStamped`` from ``[x, y, z, qx, qy, qz, qw]``."""
+    from geometry_msgs.msg import PoseStamped
+
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = (float(v) for v in xyzquat)
+    return msg
+
+
+def pose_array_msg(stamp, poses: np.ndarray, frame_id: str):
+    """``geometry_msgs/PoseArray`` from poses (B, 7) ``[x, y, z, qx, qy, qz, qw]`` (NaN rows kept)."""
+    from geometry_msgs.msg import Pose, PoseArray
+
+    msg = PoseArray()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    for row in poses:
+        pose = Pose()
+        p, o = pose.position, pose.orientation
+        p.x, p.y, p.z, o.x, o.y, o.z, o.w = (float(v) for v in row)
+        msg.poses.append(pose)
+    return msg

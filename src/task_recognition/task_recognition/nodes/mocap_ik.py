@@ -19,10 +19,10 @@ from ..calibration import load_calibration
 from ..errors import ConfigError
 from ..mocap_ik import IKOptions, MocapIK, check_bodies, load_tracked_bodies
 from ..robot import load_robot
-from .common import STREAM_QOS, ParamSpec, declare_parameters, help_text, resolve_config_path, run_node, stamp_to_s
+from .common import (STREAM_QOS, ParamSpec, declare_parameters, help_text, joint_state_msg, pose_stamped_msg,
+                     resolve_config_path, run_node, stamp_to_s)
 
 NODE_NAME = "mocap_ik"
-WORLD_FRAME = "world"
 SUMMARY = ("Motion-capture IK (Hak et al. 2012, eq. 10-12): mocap/bodies (PoseArray) -> joint_states + base_pose, "
            "one bounded Levenberg-Marquardt solve per frame.")
 
@@ -105,20 +105,11 @@ def _make_node_class():
                 velocity = pin.difference(self.robot.model, self.q_prev, frame.q) / (t_s - self.t_prev)
             self.q_prev, self.t_prev = frame.q, t_s
             self.solved += 1
-            out = JointState()
-            out.header.stamp = msg.header.stamp
-            out.name = list(self.robot.actuated_joints)
-            out.position = [float(x) for x in frame.q[self.joint_index]]
             root_nv = self.robot.nv - len(self.robot.actuated_joints)
-            out.velocity = [float(x) for x in velocity[root_nv:]]
-            self.joint_pub.publish(out)
+            self.joint_pub.publish(joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
+                                                   velocity[root_nv:]))
             if self.robot.free_flyer:
-                base = PoseStamped()
-                base.header.stamp = msg.header.stamp
-                base.header.frame_id = WORLD_FRAME
-                pp, o = base.pose.position, base.pose.orientation
-                pp.x, pp.y, pp.z, o.x, o.y, o.z, o.w = (float(v) for v in frame.q[:7])
-                self.base_pub.publish(base)
+                self.base_pub.publish(pose_stamped_msg(msg.header.stamp, frame.q[:7]))
 
     return MocapIKNode
 
