@@ -50,7 +50,8 @@ NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integrati
 NEAR_ZERO_MOTION = 1e-6  # relative task-space motion below which a fit carries no evidence (score 1)
 RANK_TOLERANCE = 1e-9  # relative eigenvalue below which a direction is already in the row space
 CHOLESKY_JITTER = 1e-13  # added to the unit-row Gram diagonal of the reporting factorisation
-SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples (speed)
+SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples of noisy data (speed)
+SELECTION_SAMPLES_EXACT = 64  # ... and of exact data, where the row-space criterion holds at every sample
 
 
 @dataclass
@@ -582,7 +583,7 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     motion = prepare_motion(trajectory, robot, pool.support.frame_id, options.skip_ms)
     kin = pool_kinematics(motion, pool)
     # selection on evenly spaced samples; reporting (fits, residuals) on every sample
-    step = max(1, int(np.ceil(motion.n_samples / SELECTION_SAMPLES)))
+    step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
     coarse_motion, coarse_kin = motion.every(step), kin.every(step)
     gaze_points = {
         name: estimate_gaze_point(coarse_kin, name, coarse_motion) for name, t in kin.tasks.items() if isinstance(t, GazeTask)
