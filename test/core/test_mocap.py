@@ -69,7 +69,7 @@ def test_noisy_mocap_ik_error_stays_at_the_noise_level(robot, setup, run_2b):
     chain = mocap_chain_full(run_2b.result.times_s, run_2b.result.configurations, robot, setup, None, seed=3)
     idx = controlled_q_indices(robot)
     err = chain.ik.configurations[:, idx] - run_2b.result.configurations[chain.ik.ok_mask][:, idx]
-    assert chain.recording.occluded.any(), "the default noise must occlude some bodies in 61 x 17 samples"
+    assert chain.recording.occluded.any(), "the default noise must occlude some bodies in 61 frames of 31 bodies"
     assert np.degrees(np.sqrt(np.mean(err**2))) < 1.0
 
 

@@ -48,8 +48,8 @@ class MocapNoise:
         flexibility_pivot: frame the robot rocks about (the ankle flexibility: the support sole).
     """
 
-    position_std_m: float = 0.0007
-    orientation_std_deg: float = 0.5
+    position_std_m: float = 0.0005  # the defaults of config/mocap.yaml
+    orientation_std_deg: float = 0.25
     occlusion_probability: float = 0.01
     flexibility_amplitude_deg: float = 0.0
     flexibility_frequency_hz: float = 8.0
