@@ -75,9 +75,9 @@ def test_position_noise_estimate_matches_white_noise_level():
     t = np.arange(1000) * 0.005
     smooth = np.stack([0.3 * (1 - np.exp(-2 * t)), 0.1 * np.sin(t)], axis=1)
     sigma = 1e-3
-    estimate = estimate_position_noise(smooth + rng.normal(0, sigma, smooth.shape))
+    estimate = estimate_position_noise(smooth + rng.normal(0, sigma, smooth.shape)).sigma
     np.testing.assert_allclose(estimate, sigma, rtol=0.15)
-    assert np.all(estimate_position_noise(smooth) < 1e-6)
+    assert np.all(estimate_position_noise(smooth).sigma < 1e-6)
 
 
 def test_projecting_the_true_set_cancels_the_motion_and_each_projection_decreases_it(runs, module_pool):

@@ -84,34 +84,31 @@ class Motion:
         return float(np.mean(self.velocity_noise**2) * self.duration_s)
 
 
-def estimate_position_noise(xi: np.ndarray) -> np.ndarray:
-    """Per-coordinate position-noise standard deviation (n,) from the residual of a local cubic fit.
+@dataclass
+class PositionNoise:
+    """Position-noise estimate of tangent coordinates: per-coordinate σ (n,) and covariance (n, n)."""
+
+    sigma: np.ndarray
+    cov: np.ndarray
+
+
+def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
+    """Position noise of ``xi`` (T, n) from the residual of a local cubic fit (computed once).
 
     The residual of a Savitzky–Golay smoother with centre coefficient h₀ has variance σ² (1 − h₀) for white
-    noise; a median-absolute-deviation estimate makes it robust to the motion's own curvature.
+    noise. σ uses a median-absolute-deviation estimate (robust to the motion's own curvature); the covariance
+    keeps the correlations (IK spreads a body's measurement error over several joints).
     """
-    residual, h0 = _smoothing_residual(xi)
-    if residual is None:
-        return np.zeros(xi.shape[1])
-    mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
-    return 1.4826 * mad / np.sqrt(1.0 - h0)
-
-
-def estimate_position_noise_cov(xi: np.ndarray) -> np.ndarray:
-    """Covariance (n, n) of the position noise, from the same local-fit residual (noise is rarely isotropic:
-    IK spreads a body's measurement error over several joints)."""
-    residual, h0 = _smoothing_residual(xi)
-    if residual is None:
-        return np.zeros((xi.shape[1], xi.shape[1]))
-    return residual.T @ residual / (residual.shape[0] * (1.0 - h0))
-
-
-def _smoothing_residual(xi: np.ndarray) -> tuple[np.ndarray | None, float]:
+    n = xi.shape[1]
     if xi.shape[0] < 3 * NOISE_WINDOW:
-        return None, 0.0
+        return PositionNoise(np.zeros(n), np.zeros((n, n)))
     smooth = savgol_filter(xi, NOISE_WINDOW, SMOOTHING_ORDER, axis=0, mode="interp")
     h0 = float(savgol_coeffs(NOISE_WINDOW, SMOOTHING_ORDER)[NOISE_WINDOW // 2])
-    return (xi - smooth)[NOISE_WINDOW // 2 : -(NOISE_WINDOW // 2)], h0
+    residual = (xi - smooth)[NOISE_WINDOW // 2 : -(NOISE_WINDOW // 2)]
+    mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
+    sigma = 1.4826 * mad / np.sqrt(1.0 - h0)
+    cov = residual.T @ residual / (residual.shape[0] * (1.0 - h0))
+    return PositionNoise(sigma, cov)
 
 
 def smoothing_window(xi: np.ndarray, sigma_q: np.ndarray, period: float, source: str) -> tuple[int, np.ndarray]:
@@ -150,7 +147,8 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
     model = robot.model
     q_ref = q_all[0]
     xi = np.array([pin.difference(model, q_ref, q) for q in q_all])  # (T, nv) tangent coordinates
-    sigma_q = estimate_position_noise(xi) * robot.controlled_mask
+    noise = estimate_position_noise(xi)
+    sigma_q = noise.sigma * robot.controlled_mask
     dt = np.diff(times)
     if np.max(sigma_q) < NOISELESS_SIGMA_RAD:
         velocities = np.array([pin.difference(model, q_all[k], q_all[k + 1]) for k in range(len(dt))]) / dt[:, None]
@@ -171,7 +169,7 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
         gain = np.linalg.norm(savgol_coeffs(window, SMOOTHING_ORDER, deriv=1, delta=period))
         velocity_noise = sigma_q * gain
         mask = robot.controlled_mask
-        velocity_noise_cov = estimate_position_noise_cov(xi) * np.outer(mask, mask) * gain**2
+        velocity_noise_cov = noise.cov * np.outer(mask, mask) * gain**2
         smoothed = True
     velocities = velocities * robot.controlled_mask
     return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed)
