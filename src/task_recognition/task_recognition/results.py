@@ -29,6 +29,8 @@ class DetectedTask:
         hold: the task keeps its initial value (its own task-space motion is at the noise level).
         subsumes: pool tasks that this task makes redundant (e.g. ``right_screw`` subsumes ``right_grab``).
         gazed_point: for a gaze task, the estimated world point it looks at [m]; None otherwise.
+        share: share of ∫‖q̇‖² dt that this task alone explains (the residual rises by this much without it);
+            None where it was not computed.
     """
 
     name: str
@@ -39,6 +41,17 @@ class DetectedTask:
     hold: bool = False
     subsumes: list[str] = field(default_factory=list)
     gazed_point: list[float] | None = None
+    share: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "order": self.order,
+            "score": self.score,
+            "share": self.share,
+            "params": self.params(),
+            "subsumes": self.subsumes,
+        }
 
     def params(self) -> dict[str, Any]:
         out: dict[str, Any] = {"gain": self.gain, "target": self.target, "hold": self.hold}
@@ -65,6 +78,13 @@ class RecognitionResult:
 
     ``motion_norm`` is ∫‖q̇‖² dt; ``residual_norms[i]`` is ∫‖P q̇‖² dt after projecting out the first i+1
     detected tasks (Fig. 6/15/17); ``final_residual`` the last of them (or ``motion_norm`` if none).
+
+    Never confidently wrong: ``explained`` is False when no subset of the pool explains the motion down to its
+    noise floor (``unexplained_share`` says how much is left); ``warnings`` lists, one line each, what was
+    repaired, dropped or doubtful in the input or the answer. ``regularisation`` describes the posture /
+    regularisation task accounted for (never one of ``tasks``), or None. ``segments`` holds one result per
+    constant stack or per motion of a recording, times from the recording's first sample; when there are
+    segments, ``tasks`` is their union.
     """
 
     method: Method
@@ -76,23 +96,54 @@ class RecognitionResult:
     samples: int
     duration_s: float
     first_iteration_fits: list[CandidateFit] = field(default_factory=list)
+    explained: bool = True
+    warnings: list[str] = field(default_factory=list)
+    regularisation: dict[str, Any] | None = None
+    segments: list["SegmentResult"] = field(default_factory=list)
 
     @property
     def names(self) -> list[str]:
         return [task.name for task in self.tasks]
 
+    @property
+    def unexplained_share(self) -> float:
+        """∫‖P q̇‖² dt left after the detected tasks, as a share of ∫‖q̇‖² dt."""
+        return self.final_residual / self.motion_norm if self.motion_norm > 0.0 else 0.0
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON report of ``task-recognition analyze --json``."""
         return {
             "method": self.method.value,
-            "tasks": [
-                {"name": t.name, "order": t.order, "score": t.score, "params": t.params(), "subsumes": t.subsumes}
-                for t in self.tasks
-            ],
+            "tasks": [t.to_dict() for t in self.tasks],
+            "explained": self.explained,
+            "unexplained_share": self.unexplained_share,
+            "warnings": list(self.warnings),
+            "regularisation": self.regularisation,
+            "segments": [segment.to_dict() for segment in self.segments],
             "motion_norm": self.motion_norm,
             "residual_norms": list(self.residual_norms),
             "final_residual": self.final_residual,
             "epsilon": self.epsilon,
             "samples": self.samples,
             "duration_s": self.duration_s,
+        }
+
+
+@dataclass
+class SegmentResult:
+    """The recognition of one segment of a recording: a constant stack of tasks, or one motion of a long
+    recording. ``start_s`` / ``end_s`` are seconds from the recording's first sample."""
+
+    start_s: float
+    end_s: float
+    result: RecognitionResult
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "start_s": self.start_s,
+            "end_s": self.end_s,
+            "tasks": [t.to_dict() for t in self.result.tasks],
+            "explained": self.result.explained,
+            "unexplained_share": self.result.unexplained_share,
+            "warnings": list(self.result.warnings),
         }
