@@ -560,6 +560,38 @@ def _random_target(rng: np.random.Generator, task: Task, hold: bool) -> TargetSp
     return TargetSpec(TargetKind.RELATIVE, offset=offset)
 
 
+def random_task_specs(
+    rng: np.random.Generator, pool: TaskPool, min_tasks: int, max_tasks: int, hold_probability: float
+) -> list[TaskSpec]:
+    """``min_tasks``-``max_tasks`` pool tasks in a random order, with random targets and gains.
+
+    No two tasks act on frames attached to the same joint (e.g. not grab and screw of one hand, not gaze and
+    head); gains are uniform in :data:`GAIN_RANGE`; ``two_feet`` and a fraction ``hold_probability`` of the
+    others (never gaze) are hold tasks. Shared by every generator of random motions (stack of tasks, pink).
+    """
+    count = int(rng.integers(min_tasks, max_tasks + 1))
+    order = rng.permutation(len(pool.tasks))
+    chosen: list[Task] = []
+    joints: set[int] = set()
+    for k in order:
+        task = pool.tasks[int(k)]
+        joint = _frame_joint(pool, task)
+        if joint is not None and joint in joints:
+            continue
+        chosen.append(task)
+        if joint is not None:
+            joints.add(joint)
+        if len(chosen) == count:
+            break
+    specs = []
+    for task in chosen:
+        hold = task.kind == "relative_placement" or (task.kind != "gaze" and bool(rng.random() < hold_probability))
+        target = _random_target(rng, task, hold)
+        gain = DEFAULT_HOLD_GAIN if target.kind is TargetKind.HOLD else round(float(rng.uniform(*GAIN_RANGE)), 3)
+        specs.append(TaskSpec(task.name, gain, target))
+    return specs
+
+
 def random_stack(
     rng: np.random.Generator,
     pool: TaskPool,
@@ -571,34 +603,12 @@ def random_stack(
     max_attempts: int = 50,
     convergence: float = 0.05,
 ) -> ScenarioRun:
-    """A random feasible stack of ``min_tasks``-``max_tasks`` pool tasks, simulated.
-
-    No two tasks act on frames attached to the same joint (e.g. not grab and screw of one hand, not gaze and
-    head); priorities are a random order; gains are uniform in :data:`GAIN_RANGE`; ``com``/``two_feet`` and a
-    fraction of the others are hold tasks. Stacks whose motion leaves the joint limits, diverges or does not
+    """A random feasible stack of ``min_tasks``-``max_tasks`` pool tasks (:func:`random_task_specs`; priorities
+    are their random order), simulated. Stacks whose motion leaves the joint limits, diverges or does not
     converge (every moving task's error below ``convergence`` of its initial one) are redrawn.
     """
     for _ in range(max_attempts):
-        count = int(rng.integers(min_tasks, max_tasks + 1))
-        order = rng.permutation(len(pool.tasks))
-        chosen: list[Task] = []
-        joints: set[int] = set()
-        for k in order:
-            task = pool.tasks[int(k)]
-            joint = _frame_joint(pool, task)
-            if joint is not None and joint in joints:
-                continue
-            chosen.append(task)
-            if joint is not None:
-                joints.add(joint)
-            if len(chosen) == count:
-                break
-        specs = []
-        for task in chosen:
-            hold = task.kind == "relative_placement" or (task.kind != "gaze" and bool(rng.random() < hold_probability))
-            target = _random_target(rng, task, hold)
-            gain = DEFAULT_HOLD_GAIN if target.kind is TargetKind.HOLD else round(float(rng.uniform(*GAIN_RANGE)), 3)
-            specs.append(TaskSpec(task.name, gain, target))
+        specs = random_task_specs(rng, pool, min_tasks, max_tasks, hold_probability)
         moving = [s.gain for s in specs if not s.hold]
         if not moving:
             continue
