@@ -8,14 +8,11 @@ import pytest
 from sot_sim.scenarios import load_scenarios, simulate_scenario
 from task_recognition.motion import estimate_position_noise, prepare_motion
 from task_recognition.results import Method
-from task_recognition.reverse_control import (
-    RecognitionOptions,
-    RowSpace,
-    estimate_gaze_point,
-    fit_behaviour,
-    pool_kinematics,
-    recognize,
-)
+from task_recognition.reverse_control import RecognitionOptions, recognize
+from task_recognition.reverse_control.behaviour import fit_behaviour
+from task_recognition.reverse_control.gaze_point import estimate_gaze_point
+from task_recognition.reverse_control.kinematics import pool_kinematics
+from task_recognition.reverse_control.row_space import RowSpace
 
 
 @pytest.fixture(scope="module")

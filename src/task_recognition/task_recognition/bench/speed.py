@@ -18,7 +18,8 @@ from ..config import config_file
 from ..motion import prepare_motion
 from ..pool import load_pool
 from ..results import Method
-from ..reverse_control import RecognitionOptions, pool_kinematics, recognize
+from ..reverse_control import RecognitionOptions, recognize
+from ..reverse_control.kinematics import pool_kinematics
 
 
 def _median_ms(fn, repeats: int) -> float:

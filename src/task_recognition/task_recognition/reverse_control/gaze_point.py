@@ -1,0 +1,73 @@
+"""The world point a gaze task looks at: estimated from the image trajectory, refined on the row space.
+
+The gaze Jacobian depends on the gazed point (:mod:`task_recognition.tasks.gaze_task`), which the motion does
+not give directly: it is first estimated from the exponential image-plane trajectory an active gaze task
+produces (eq. 1), then refined during selection so that the selected set explains the most motion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..motion import Motion
+from ..tasks.gaze_task import MIN_DEPTH
+from .kinematics import PoolKinematics
+from .row_space import RowSpace
+
+START_DEPTHS_M = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)  # starting points on the last optical axis [m]
+
+
+def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.ndarray:
+    """Estimate the world point gazed at by task ``name`` (3,) [m].
+
+    An active gaze task drives the image point s(t) of the gazed point exponentially to the image centre
+    (eq. 1 with s* = 0): s(t) = s(0) e^{−λt}. The point and λ are fitted to that model by least squares,
+    from the two best of several depths on the last optical axis; the better fit wins. For an inactive gaze
+    task the estimate is meaningless, and the selection does not rely on it.
+    """
+    rot_end, pos_end = kin.camera_rotations[name][-1], kin.camera_positions[name][-1]
+    axis = rot_end[:, 2]
+    times = motion.times_s
+    sqrt_w = np.sqrt(motion.weights_s)[:, None]
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        p_c = kin.camera_points(name, x[:3])
+        z = np.maximum(p_c[:, 2], MIN_DEPTH)
+        s = p_c[:, :2] / z[:, None]
+        model = s[0][None, :] * np.exp(-np.exp(np.clip(x[3], -8.0, 8.0)) * times)[:, None]
+        return ((s - model) * sqrt_w).ravel()
+
+    best_cost, best_point = np.inf, pos_end + axis
+    starts = [np.concatenate([pos_end + depth * axis, [0.0]]) for depth in START_DEPTHS_M]
+    start_costs = [float(np.sum(residuals(x0) ** 2)) for x0 in starts]
+    for k in np.argsort(start_costs)[:2]:  # Levenberg–Marquardt from the two best depths of the last optical axis
+        x0 = starts[k]
+        try:
+            sol = least_squares(residuals, x0, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=200)  # refined later
+        except ValueError:
+            continue
+        if sol.cost < best_cost and kin.camera_points(name, sol.x[:3])[:, 2].min() > MIN_DEPTH:
+            best_cost, best_point = sol.cost, sol.x[:3]
+    return np.asarray(best_point)
+
+
+def refine_gaze_point(
+    kin: PoolKinematics, name: str, start: np.ndarray, others: RowSpace, current: RowSpace
+) -> np.ndarray | None:
+    """The point gazed at by ``name`` that lets it and the rows of ``others`` explain the most motion, or None.
+
+    For the true set and the true point q̇(t) lies in the stacked row space exactly (noiseless), so the point
+    is refined by minimising the residual ∫‖P q̇‖² dt of ``others`` plus the gaze rows over it
+    (Levenberg–Marquardt from ``start``). ``current`` is that row space with the gaze rows at ``start``; the
+    refined point is returned only if it stays in front of the camera and at least halves the residual.
+    """
+    sqrt_w = np.sqrt(others.weights)[:, None]
+
+    def residuals(point: np.ndarray) -> np.ndarray:
+        return (others.added(kin.gaze_jacobian(name, point)).residual * sqrt_w).ravel()
+
+    sol = least_squares(residuals, start, method="lm", xtol=1e-10, ftol=1e-12, max_nfev=60)
+    if kin.camera_points(name, sol.x)[:, 2].min() > MIN_DEPTH and 2.0 * sol.cost < current.residual_norm():
+        return sol.x
+    return None

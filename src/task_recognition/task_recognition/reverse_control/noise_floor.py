@@ -1,0 +1,57 @@
+"""When a residual motion is noise: the termination threshold ε and the significance of a task's contribution.
+
+The paper sets ε by hand; here it is estimated from the data (:meth:`Motion.noise_energy_per_dof`, the
+velocity-noise covariance), and ``RecognitionOptions.epsilon`` overrides it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..motion import Motion
+from .row_space import RowSpace
+
+NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
+NOISE_FLOOR_FACTOR = 2.0  # ε = this many times the noise expected in the complement of the selected rows
+NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integration drift of "noiseless" data
+
+
+@dataclass(frozen=True)
+class NoiseFloor:
+    """Noise levels of one motion (as sampled for the analysis that uses them)."""
+
+    weights: np.ndarray  # (T,) integration weights [s]
+    noise_cov: np.ndarray  # (nv, nv) velocity-noise covariance
+    per_dof: float  # expected ∫ n² dt along one unit direction
+    floor: float  # numerical floor of ∫‖P q̇‖² dt
+    user_epsilon: float | None  # the user's ε, if any
+
+    @classmethod
+    def of(cls, motion: Motion, epsilon: float | None) -> "NoiseFloor":
+        floor = NUMERICAL_FLOOR * motion.motion_norm()
+        return cls(motion.weights_s, motion.velocity_noise_cov, motion.noise_energy_per_dof(), floor, epsilon)
+
+    def complement_noise(self, space: RowSpace) -> float:
+        """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space:
+        Σ_t w_t (tr Σ − Σ_j q_jᵀ Σ q_j), with Σ the estimated velocity-noise covariance."""
+        cov = self.noise_cov
+        if not cov.any():
+            return 0.0
+        inside = np.sum(space.basis * (cov @ space.basis), axis=(1, 2)) if space.basis.shape[2] else 0.0
+        return float(np.sum(self.weights * (np.trace(cov) - inside)))
+
+    def epsilon(self, space: RowSpace) -> float:
+        """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise expected in its complement."""
+        return self.epsilon_of_noise(self.complement_noise(space))
+
+    def epsilon_of_noise(self, complement_noise: float) -> float:
+        """ε from the noise expected in the complement of the selected rows (or the user's ε)."""
+        if self.user_epsilon is not None:
+            return self.user_epsilon
+        return NOISE_FLOOR_FACTOR * complement_noise + self.floor
+
+    def significant(self, reduction: float, dim: int) -> bool:
+        """Whether a task explains more motion than noise along ``dim`` directions would."""
+        return reduction > NOISE_SIGNIFICANCE * dim * self.per_dof + self.floor

@@ -1,0 +1,69 @@
+"""``recognize()``: prepare the motion and the pool's kinematics, select the tasks, report them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import TrajectoryError
+from ..motion import prepare_motion
+from ..pool import TaskPool
+from ..results import Method, RecognitionResult
+from ..tasks import GazeTask
+from ..trajectory import JointTrajectory
+from .candidates import Candidates, build_candidates
+from .gaze_point import estimate_gaze_point
+from .kinematics import pool_kinematics
+from .paper import select_paper
+from .problem import SelectionProblem
+from .report import report
+from .robust import select_robust
+
+SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples of noisy data (speed)
+SELECTION_SAMPLES_EXACT = 64  # ... and of exact data, where the row-space criterion holds at every sample
+
+
+@dataclass
+class RecognitionOptions:
+    """Options of :func:`recognize`.
+
+    Attributes:
+        method: ``robust`` (default) or ``paper``.
+        epsilon: termination threshold on ∫‖P q̇‖² dt; None estimates it from the data's noise floor.
+        skip_ms: ignore the first milliseconds of the motion (the paper skips 100 ms on the real robot).
+    """
+
+    method: Method = Method.ROBUST
+    epsilon: float | None = None
+    skip_ms: float = 0.0
+
+
+def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
+    """Recognise the active tasks of ``trajectory`` among ``pool``: prepare → select → report.
+
+    Selection runs on evenly spaced samples (:data:`SELECTION_SAMPLES`); the report (fits, targets, residuals)
+    on every sample, with the gazed points the selection settled on.
+    """
+    options = options or RecognitionOptions()
+    method = Method(options.method)
+    if options.epsilon is not None and not options.epsilon > 0.0:
+        msg = f"epsilon must be > 0, got {options.epsilon}"
+        raise TrajectoryError(msg)
+    motion = prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms)
+    kin = pool_kinematics(motion, pool)
+    step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
+    coarse = SelectionProblem(motion.every(step), kin.every(step), options.epsilon)
+    chosen, candidates = select(method, coarse, pool)
+    full = SelectionProblem(motion, kin, options.epsilon)
+    return report(method, pool, full, build_candidates(kin, motion, candidates.gaze_points), chosen)
+
+
+def select(method: Method, problem: SelectionProblem, pool: TaskPool) -> tuple[list[str], Candidates]:
+    """The tasks ``method`` selects (in order) and the candidates it ends with (their gazed points)."""
+    kin, motion = problem.kin, problem.motion
+    gaze_points = {name: estimate_gaze_point(kin, name, motion) for name, t in kin.tasks.items() if isinstance(t, GazeTask)}
+    candidates = build_candidates(kin, motion, gaze_points)
+    if method is Method.PAPER:
+        return select_paper(problem, candidates), candidates
+    return select_robust(problem, pool, candidates)

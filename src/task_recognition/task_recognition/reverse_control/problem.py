@@ -1,0 +1,56 @@
+"""What both selection methods work on: the motion, the pool kinematics, the noise floor, and row spaces of
+candidate sets (eq. 4), computed once per set of candidates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..motion import Motion
+from .candidates import Candidate, Candidates
+from .kinematics import PoolKinematics
+from .noise_floor import NoiseFloor
+from .row_space import RowSpace, unique_contributions
+
+
+class SelectionProblem:
+    """One motion as sampled for an analysis, with its pool kinematics and noise floor.
+
+    The row spaces it hands out are memoised, keyed by the :class:`Candidate` objects themselves (compared by
+    identity): a candidate rebuilt with another gazed point is a new key, so a memoised row space is never
+    stale and nothing needs invalidating. The memo is a cache of a pure function: results do not depend on it.
+    """
+
+    def __init__(self, motion: Motion, kin: PoolKinematics, epsilon: float | None) -> None:
+        self.motion, self.kin = motion, kin
+        self.weights = motion.weights_s
+        self.motion_norm = motion.motion_norm()
+        self.noise = NoiseFloor.of(motion, epsilon)
+        self._base: RowSpace | None = None
+        self._spaces: dict[tuple[Candidate, ...], RowSpace] = {}
+
+    @property
+    def base(self) -> RowSpace:
+        """Row space of the support constraint alone (computed on first use)."""
+        if self._base is None:
+            self._base = RowSpace(self.motion.velocities, self.weights).added(self.kin.support)
+        return self._base
+
+    def space_of(self, candidates: Candidates, names: list[str]) -> RowSpace:
+        """Row space of the support and the tasks ``names`` of ``candidates`` (in that order; memoised per prefix)."""
+        return self._space([candidates[n] for n in names])
+
+    def _space(self, chain: list[Candidate]) -> RowSpace:
+        key = tuple(chain)
+        if key not in self._spaces:
+            self._spaces[key] = self.base if not chain else self._space(chain[:-1]).added(chain[-1].jacobian)
+        return self._spaces[key]
+
+    def unique_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, float]:
+        """For each task of ``names``: R(names without it) − R(names), the motion only it explains
+        (:func:`row_space.unique_contributions`; by one row space per removal if the rows are dependent)."""
+        blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
+        try:
+            return dict(zip(names, unique_contributions(self.motion.velocities, self.weights, blocks)))
+        except np.linalg.LinAlgError:
+            current = self.space_of(candidates, names).residual_norm()
+            return {n: self.space_of(candidates, [m for m in names if m != n]).residual_norm() - current for n in names}

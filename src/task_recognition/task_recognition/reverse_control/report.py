@@ -1,0 +1,88 @@
+"""The report of an analysis: fits, targets and residuals of the selected tasks on every sample."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..pool import TaskPool
+from ..results import CandidateFit, DetectedTask, Method, RecognitionResult
+from ..tasks import GazeTarget, GazeTask
+from .behaviour import BehaviourFit, fit_behaviour
+from .candidates import Candidates
+from .paper import paper_fits
+from .problem import SelectionProblem
+from .row_space import prefix_residuals
+
+
+def report(
+    method: Method, pool: TaskPool, problem: SelectionProblem, candidates: Candidates, chosen: list[str]
+) -> RecognitionResult:
+    """The :class:`RecognitionResult` of the tasks ``chosen`` (in selection order), on the samples of ``problem``.
+
+    Gains and targets come from each task's fit (eq. 8) on its own task-space motion (``robust``) or on its
+    coupling-compensated motion (``paper``, eq. 9); residuals after each prefix of ``chosen`` from eq. (4).
+    """
+    motion = problem.motion
+    first_fits = {name: fit_behaviour(c.edot, motion.times_s, motion.weights_s, c.eta) for name, c in candidates.tasks.items()}
+    fits = paper_fits(problem, candidates, chosen) if method is Method.PAPER else {n: first_fits[n] for n in chosen}
+    norms, noise = _prefix_residuals(problem, candidates, chosen)
+    detected = [
+        _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name])
+        for order, name in enumerate(chosen, start=1)
+    ]
+    fits_for_plot = [
+        CandidateFit(name, motion.times_s, cand.edot, first_fits[name].fitted, first_fits[name].score, name in chosen)
+        for name, cand in candidates.tasks.items()
+    ]
+    return RecognitionResult(
+        method=method,
+        tasks=detected,
+        motion_norm=problem.motion_norm,
+        residual_norms=norms[1:],
+        final_residual=norms[-1],
+        epsilon=problem.noise.epsilon_of_noise(noise),
+        samples=motion.n_samples,
+        duration_s=motion.duration_s,
+        first_iteration_fits=fits_for_plot,
+    )
+
+
+def _prefix_residuals(problem: SelectionProblem, candidates: Candidates, chosen: list[str]) -> tuple[list[float], float]:
+    """∫‖P q̇‖² dt after the support and each prefix of ``chosen``, and the noise left in the complement."""
+    motion = problem.motion
+    blocks = [problem.kin.support] + [candidates[n].jacobian for n in chosen]
+    try:
+        return prefix_residuals(motion.velocities, motion.weights_s, blocks, motion.velocity_noise_cov)
+    except np.linalg.LinAlgError:  # dependent rows somewhere along the motion: the rank-revealing path
+        spaces = [problem.space_of(candidates, chosen[:k]) for k in range(len(chosen) + 1)]
+        return [space.residual_norm() for space in spaces], problem.noise.complement_noise(spaces[-1])
+
+
+def _detected(
+    pool: TaskPool,
+    problem: SelectionProblem,
+    candidates: Candidates,
+    chosen: list[str],
+    name: str,
+    order: int,
+    fit: BehaviourFit,
+    first_fit: BehaviourFit,
+) -> DetectedTask:
+    """One detected task; a task whose own task-space motion is below the near-zero level keeps its initial value."""
+    kin, gaze_points = problem.kin, candidates.gaze_points
+    hold = first_fit.energy < candidates[name].eta
+    if hold and name not in gaze_points:
+        target = kin.tasks[name].target_to_list(kin.initial_values[name])
+    else:
+        target = _target(problem, candidates, name, fit)
+    subsumes = [n for n in pool.subsumed_by(name) if n not in chosen]
+    gazed = [float(x) for x in gaze_points[name]] if name in gaze_points else None
+    return DetectedTask(name, order, fit.score, None if hold else fit.gain, target, hold, subsumes, gazed)
+
+
+def _target(problem: SelectionProblem, candidates: Candidates, name: str, fit: BehaviourFit) -> list[float]:
+    """Fitted target s* = s(0) ⊕ (λ⁻¹ b) as a list (for gaze: the gazed point, image target at the centre)."""
+    task = problem.kin.tasks[name]
+    if isinstance(task, GazeTask):
+        return task.target_to_list(GazeTarget(candidates.gaze_points[name], np.zeros(2)))
+    return task.target_to_list(task.retract(problem.kin.initial_values[name], fit.displacement))

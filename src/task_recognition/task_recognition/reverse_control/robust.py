@@ -1,0 +1,108 @@
+"""The ``robust`` selection (default): tasks chosen by the motion they explain, not by how exponential their own
+task-space motion looks (side effects look exponential too, and hold tasks move nothing in their own space).
+
+q̇(t) lies in the row space of the stacked Jacobians of the active tasks at every t (eq. 3) — and, for a set of
+tasks that is not active, it does not. So: greedy forward selection of the task whose rows remove most of the
+residual motion ∫‖P q̇‖² dt (eq. 4 applied incrementally), until the residual reaches the noise floor; then
+backward pruning of every task whose removal leaves the residual at the noise floor (a task whose removal would
+not change the motion cannot be known from it); then substitution of a task by a pool task it subsumes (e.g.
+``right_screw`` → ``right_grab``) when the smaller one explains the motion as well; repeated to a fixed point.
+Whenever a gaze task enters a set, its gazed point is refined for that set (:func:`refine_gaze_point`): every
+step takes the :class:`Candidates` it works on and returns the ones it leaves, refined points included.
+"""
+
+from __future__ import annotations
+
+from ..pool import TaskPool
+from .candidates import Candidates
+from .gaze_point import refine_gaze_point
+from .problem import SelectionProblem
+from .row_space import RowSpace
+
+
+def select_robust(problem: SelectionProblem, pool: TaskPool, candidates: Candidates) -> tuple[list[str], Candidates]:
+    """Forward selection by explained motion, then backward pruning and substitution, repeated to a fixed point.
+
+    Returns the selected names (in selection order) and the candidates with the gazed points refined on the way.
+    """
+    chosen: list[str] = []
+    seen: set[frozenset[str]] = set()
+    while True:
+        candidates, chosen = forward(problem, candidates, chosen)
+        changed = False
+        while True:
+            candidates, pruned = prune_once(problem, pool, candidates, chosen)
+            if pruned is None:
+                break
+            chosen, changed = pruned, True
+        if not changed or frozenset(chosen) in seen:  # a fixed point (or a cycle: stop there)
+            return chosen, candidates
+        seen.add(frozenset(chosen))
+
+
+def forward(
+    problem: SelectionProblem, candidates: Candidates, chosen: list[str], exclude: frozenset[str] = frozenset()
+) -> tuple[Candidates, list[str]]:
+    """Add, while the residual is above the noise floor, the task whose rows explain most of it."""
+    noise = problem.noise
+    chosen = list(chosen)
+    space = problem.space_of(candidates, chosen)
+    while space.residual_norm() > noise.epsilon(space) and len(chosen) + len(exclude) < len(candidates):
+        gains = {n: space.reduction(c.jacobian) for n, c in candidates.tasks.items() if n not in chosen and n not in exclude}
+        top = max(gains.values())
+        # largest explained motion; among (nearly) equal ones the smaller task
+        best = max(gains, key=lambda n: (round(gains[n] / max(top, 1e-300), 6), -candidates[n].dim))
+        if not noise.significant(gains[best], candidates[best].dim):
+            break
+        chosen.append(best)
+        candidates, space = space_with(problem, candidates, chosen, best)
+    return candidates, chosen
+
+
+def prune_once(
+    problem: SelectionProblem, pool: TaskPool, candidates: Candidates, chosen: list[str]
+) -> tuple[Candidates, list[str] | None]:
+    """One backward step (None if there is none) and the candidates it leaves: drop a task when the motion it
+    alone explains is at the noise level; replace it by a task it subsumes when that loses no significant
+    motion, or when the smaller task completed by forward selection explains the motion to the noise floor with
+    fewer task dimensions. Every step lowers the total task dimension, so repeated steps terminate. Gazed points
+    refined while trying a substitution are kept even when the substitution is not."""
+    noise = problem.noise
+    current = problem.space_of(candidates, chosen).residual_norm()
+    unique = problem.unique_contributions(candidates, chosen)
+    for name in reversed(chosen):
+        dim = candidates[name].dim
+        if not noise.significant(unique[name], dim):
+            return candidates, [n for n in chosen if n != name]
+        for smaller in pool.subsumed_by(name):
+            if smaller in chosen or smaller not in candidates:
+                continue
+            swapped = [smaller if n == name else n for n in chosen]
+            candidates, space = space_with(problem, candidates, swapped, smaller)
+            if not noise.significant(space.residual_norm() - current, dim - candidates[smaller].dim):
+                return candidates, swapped
+            # the smaller task may need another one to explain what the bigger one covered (head = gaze + CoM):
+            # keep the smaller explanation if it also reaches the noise floor with fewer task dimensions
+            candidates, completed = forward(problem, candidates, swapped, exclude=frozenset([name]))
+            candidates, completed_space = space_with(problem, candidates, completed, smaller)
+            if candidates.dims(completed) < candidates.dims(chosen) and completed_space.residual_norm() <= noise.epsilon(
+                completed_space
+            ):
+                return candidates, completed
+    return candidates, None
+
+
+def space_with(
+    problem: SelectionProblem, candidates: Candidates, names: list[str], added: str
+) -> tuple[Candidates, RowSpace]:
+    """Row space of ``names`` after ``added`` joined them: if ``added`` is a gaze task, with its gazed point
+    refined for this set first (the candidates returned carry the refined point when it helps)."""
+    if added not in candidates.gaze_points:
+        return candidates, problem.space_of(candidates, names)
+    others = problem.space_of(candidates, [n for n in names if n != added])
+    current = others.added(candidates[added].jacobian)
+    point = refine_gaze_point(problem.kin, added, candidates.gaze_points[added], others, current)
+    if point is None:
+        return candidates, current
+    candidates = candidates.with_gaze_point(added, point, problem.kin, problem.motion)
+    return candidates, others.added(candidates[added].jacobian)
