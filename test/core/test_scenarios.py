@@ -145,6 +145,8 @@ BAD_FILES = [
     ("unknown reference", "  x: {stack: [{task: com, gain: 1, target: {final_of: nope}}]}", r"scenario 'x' task 'com' target.final_of: no scenario 'nope'"),
     ("cycle", "  x: {stack: [{task: com, gain: 1, target: {final_of: y}}]}\n  y: {stack: [{task: com, gain: 1, target: {final_of: x}}]}", r"final_of references form a cycle"),
     ("empty stack", "  x: {stack: []}", r"scenario 'x': 'stack' must be a non-empty list"),
+    ("bad joint limits", "  x: {joint_limits: stop, stack: [{task: com, target: {hold: true}}]}", r"scenario 'x' joint_limits: must be one of"),
+    ("bad control rate", "  x: {control_rate_hz: 0, stack: [{task: com, target: {hold: true}}]}", r"scenario 'x' control_rate_hz: expected a positive number"),
 ]
 
 
@@ -171,3 +173,38 @@ def test_target_that_does_not_fit_its_task_is_config_error(tmp_path: Path, confi
         simulate_scenario(scenarios["g"], pool, scenarios)
     with pytest.raises(ConfigError, match=r"no scenario 'zz'"):
         scenarios["zz"]
+
+
+def test_controller_options_are_read_from_the_file_and_default_to_the_paper_stack(tmp_path: Path, config_dir: Path) -> None:
+    from task_recognition.stack import JointLimitMode
+
+    path = tmp_path / "scenarios.yaml"
+    path.write_text(f"pool: {config_dir / 'task_pool.yaml'}\ndefaults: {{posture_gain: 0.5}}\nscenarios:\n"
+                    "  x: {joint_limits: lock, control_rate_hz: 1000, stack: [{task: com, target: {hold: true}}]}\n"
+                    "  y: {stack: [{task: com, target: {hold: true}}]}\n")
+    scenarios = load_scenarios(path)
+    x, y = scenarios["x"], scenarios["y"]
+    assert (x.posture_gain, x.joint_limits, x.control_rate_hz) == (0.5, JointLimitMode.LOCK, 1000.0)
+    assert (y.posture_gain, y.joint_limits, y.control_rate_hz) == (0.5, JointLimitMode.NONE, None)
+    paper = load_scenarios(config_dir / "scenarios.yaml")["2a"]
+    assert (paper.posture_gain, paper.joint_limits, paper.control_rate_hz) == (None, JointLimitMode.NONE, None)
+
+
+def test_a_stack_controlled_faster_than_published_gives_every_nth_control_sample(scenarios: ScenarioSet) -> None:
+    """Controlled at 1 kHz, published at 200 Hz: the samples of the 1 kHz motion at 200 Hz, not the 200 Hz motion;
+    the velocity of a published sample reaches the next one in one publish period."""
+    from dataclasses import replace
+
+    pool = scenarios.load_pool()
+    scenario = replace(scenarios["2a"], duration_s=0.5)
+    fast = simulate_scenario(replace(scenario, control_rate_hz=1000.0), pool, scenarios)
+    control = simulate_scenario(scenario, pool, scenarios, rate_hz=1000.0)
+    slow = simulate_scenario(scenario, pool, scenarios)
+    assert np.allclose(np.diff(fast.result.times_s), 0.005)
+    np.testing.assert_array_equal(fast.result.configurations, control.result.configurations[::5])
+    assert np.abs(fast.result.configurations - slow.result.configurations).max() > 1e-5
+    q = fast.result.configurations
+    nxt = pin.integrate(pool.robot.model, q[3], fast.result.velocities[3] * 0.005)
+    np.testing.assert_allclose(nxt, q[4], atol=1e-12)
+    with pytest.raises(ConfigError, match="must be an integer multiple"):
+        simulate_scenario(replace(scenario, control_rate_hz=300.0), pool, scenarios)

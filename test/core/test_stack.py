@@ -7,7 +7,7 @@ import pytest
 
 from task_recognition.configuration import Configuration
 from task_recognition.pool import TaskPool
-from task_recognition.stack import SimulationResult, StackLevel, StackOfTasks, damped_pinv
+from task_recognition.stack import JointLimitMode, SimulationResult, StackLevel, StackOfTasks, damped_pinv
 
 RATE_HZ = 100.0
 
@@ -105,3 +105,52 @@ def test_damped_pinv_is_the_pseudo_inverse_for_full_rank_matrices() -> None:
     """With negligible damping the damped inverse equals the Moore-Penrose pseudo-inverse."""
     matrix = np.random.default_rng(1).normal(size=(4, 9))
     np.testing.assert_allclose(damped_pinv(matrix, 1e-9), np.linalg.pinv(matrix), atol=1e-9)
+
+
+def test_posture_level_takes_only_the_freedom_the_tasks_leave(pool: TaskPool) -> None:
+    """Below the tasks, a posture level leaves every task's reference behaviour exact (strict hierarchy) while it
+    changes the joint motion, pulling the free joints toward its reference posture."""
+    from task_recognition.tasks.posture_task import PostureTask
+
+    plain = _stack(pool, FEASIBLE)
+    alone = plain.simulate(pool.robot.q_reference, 1.0, RATE_HZ)
+    posture = PostureTask("posture", pool.robot)
+    reference = posture.current_value(Configuration(pool.robot, pool.robot.q_reference))
+    reference[list(posture.q_indices).index(pool.robot.joint_q_indices(["arm_left_4_joint"])[0])] -= 0.3
+    posture.set_target(reference)  # a reference posture with the (task-free) left elbow bent further
+    regularised = StackOfTasks(pool.robot, plain.levels, pool.support, posture=StackLevel(posture, 2.0))
+    with_posture = regularised.simulate(pool.robot.q_reference, 1.0, RATE_HZ)
+    data = pool.robot.model.createData()
+    for k in range(0, len(with_posture.times_s), 10):  # every task level still follows ė* = −λ e exactly (eq. 1)
+        conf = Configuration(pool.robot, with_posture.configurations[k], data)
+        for level in plain.all_levels():
+            achieved = level.task.compute_jacobian(conf) @ with_posture.velocities[k]
+            np.testing.assert_allclose(achieved, -level.gain * level.task.compute_error(conf), atol=1e-7)
+    elbow = pool.robot.joint_q_indices(["arm_left_4_joint"])[0]
+    bent = lambda r: pool.robot.q_reference[elbow] - r.configurations[-1, elbow]  # noqa: E731
+    assert abs(bent(alone)) < 0.05 and bent(with_posture) > 0.15
+
+
+@pytest.mark.parametrize("mode", [JointLimitMode.CLAMP, JointLimitMode.LOCK])
+def test_joint_limits_keep_the_motion_within_bounds(pool: TaskPool, mode: JointLimitMode) -> None:
+    """The reach that drives the shoulder past its limit (above) stays within every bound when the stack clamps
+    or locks the bounded joints; a joint rests exactly on its bound."""
+    model = pool.robot.model
+    stack = _stack(pool, [("right_grab", 3.0, {"translation": [0.1, 0.45, 0.0]})])
+    stack.joint_limits = mode
+    result = stack.simulate(pool.robot.q_reference, 1.0, RATE_HZ)
+    q = result.configurations[:, 7:]
+    lo, hi = model.lowerPositionLimit[7:], model.upperPositionLimit[7:]
+    assert result.limit_violations == [] and result.limited_samples > 10
+    assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+    on_bound = np.isclose(q[-1], lo, atol=1e-9) | np.isclose(q[-1], hi, atol=1e-9)
+    assert on_bound[pool.robot.controlled_mask[6:] > 0].any()
+    # locking keeps the reach exact at velocity level (the other joints take over the locked one's share);
+    # clamping after the solve does not
+    reach = stack.levels[0]
+    residual = []
+    for k in range(result.times_s.size):
+        conf = Configuration(pool.robot, result.configurations[k])
+        achieved = reach.task.compute_jacobian(conf) @ result.velocities[k]
+        residual.append(np.abs(achieved + reach.gain * reach.task.compute_error(conf)).max())
+    assert (max(residual) < 1e-7) == (mode is JointLimitMode.LOCK)

@@ -24,23 +24,34 @@ Target forms:
   frame; for gaze ``point`` [m] and optional ``image``).
 * ``final_of: <id>`` (+ optional ``offset: {...}``) — the task's feature value at the end of scenario ``<id>``
   (simulated first), optionally displaced by ``offset`` as for ``relative``.
+
+What real stacks add (optional per scenario, or in ``defaults``; absent = the paper's stack, unchanged):
+
+* ``posture_gain: 0.5`` — a lowest-priority posture level toward the initial posture, gain [1/s]; it is
+  regularisation, never part of the ground truth;
+* ``joint_limits: clamp | lock`` — joint position limits handled as SoT implementations do
+  (:class:`task_recognition.stack.JointLimitMode`);
+* ``control_rate_hz: 1000`` — the stack runs at this rate and the motion is published at ``rate_hz`` (an
+  integer divisor of it): every n-th control sample.
 """
 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from task_recognition.config import load_yaml, require
 from task_recognition.configuration import Configuration
 from task_recognition.errors import ConfigError, SolverError, TaskRecognitionError
 from task_recognition.pool import TaskPool, load_pool
-from task_recognition.stack import SimulationResult, StackLevel, StackOfTasks
+from task_recognition.stack import JointLimitMode, SimulationResult, StackLevel, StackOfTasks
 from task_recognition.tasks import Task
+from task_recognition.tasks.posture_task import PostureTask
 from task_recognition.trajectory import JointTrajectory
 
 DEFAULT_DURATION_S = 3.0
@@ -104,6 +115,9 @@ class Scenario:
     rate_hz: float = DEFAULT_RATE_HZ
     description: str = ""
     source: str = "scenario"
+    posture_gain: float | None = None  # [1/s] lowest-priority posture level toward the initial posture
+    joint_limits: JointLimitMode = JointLimitMode.NONE
+    control_rate_hz: float | None = None  # None: the stack runs at rate_hz
 
     @property
     def task_names(self) -> list[str]:
@@ -111,8 +125,7 @@ class Scenario:
 
     def without(self, name: str) -> "Scenario":
         """The same scenario with task ``name`` removed from the stack."""
-        return Scenario(self.id, tuple(s for s in self.stack if s.task != name), self.duration_s, self.rate_hz,
-                        self.description, self.source)
+        return replace(self, stack=tuple(s for s in self.stack if s.task != name))
 
 
 @dataclass
@@ -245,6 +258,22 @@ def _positive(value: Any, where: str) -> float:
     return number
 
 
+def _controller_options(doc: dict, where: str, defaults: dict[str, Any]) -> dict[str, Any]:
+    """``posture_gain``, ``joint_limits``, ``control_rate_hz`` of a scenario (or of ``defaults``)."""
+    out = dict(defaults)
+    if doc.get("posture_gain") is not None:
+        out["posture_gain"] = _positive(doc["posture_gain"], f"{where} posture_gain")
+    if doc.get("joint_limits") is not None:
+        try:
+            out["joint_limits"] = JointLimitMode(str(doc["joint_limits"]))
+        except ValueError:
+            msg = f"{where} joint_limits: must be one of {[m.value for m in JointLimitMode]}, got {doc['joint_limits']!r}"
+            raise ConfigError(msg) from None
+    if doc.get("control_rate_hz") is not None:
+        out["control_rate_hz"] = _positive(doc["control_rate_hz"], f"{where} control_rate_hz")
+    return out
+
+
 def load_scenarios(path: str | Path, pool_names: list[str] | None = None) -> ScenarioSet:
     """Load and validate a scenario file (see module docstring); errors name the file, scenario and key.
 
@@ -265,6 +294,7 @@ def load_scenarios(path: str | Path, pool_names: list[str] | None = None) -> Sce
     duration = _positive(defaults.get("duration_s", DEFAULT_DURATION_S), f"{src} defaults.duration_s")
     rate = _positive(defaults.get("rate_hz", DEFAULT_RATE_HZ), f"{src} defaults.rate_hz")
     hold_gain = _positive(defaults.get("hold_gain", DEFAULT_HOLD_GAIN), f"{src} defaults.hold_gain")
+    controller = _controller_options(defaults, f"{src} defaults", {})
     entries = require(doc, "scenarios", src)
     if not isinstance(entries, dict) or not entries:
         msg = f"{src}: 'scenarios' must be a non-empty mapping of id -> scenario"
@@ -311,6 +341,7 @@ def load_scenarios(path: str | Path, pool_names: list[str] | None = None) -> Sce
             rate_hz=_positive(entry.get("rate_hz", rate), f"{where} rate_hz"),
             description=str(entry.get("description", "")).strip(),
             source=src,
+            **_controller_options(entry, where, controller),
         )
     _check_references(scenarios, src)
     return ScenarioSet(scenarios=scenarios, pool_file=pool_file, source=src)
@@ -423,7 +454,12 @@ def build_stack(
             msg = f"{scenario.source} scenario {scenario.id!r}: task {spec.task!r}: target {spec.target.to_dict()} does not fit a {task.kind} task ({err})"
             raise ConfigError(msg) from err
         levels.append(StackLevel(task, spec.gain))
-    return StackOfTasks(pool.robot, levels, support=pool.support)
+    posture = None
+    if scenario.posture_gain is not None:
+        posture_task = PostureTask("posture", pool.robot)
+        posture_task.hold(conf0)
+        posture = StackLevel(posture_task, scenario.posture_gain)
+    return StackOfTasks(pool.robot, levels, support=pool.support, posture=posture, joint_limits=scenario.joint_limits)
 
 
 def _reference_run(scenarios: ScenarioSet, scenario_id: str, pool: TaskPool, q0: np.ndarray) -> "ScenarioRun":
@@ -431,6 +467,32 @@ def _reference_run(scenarios: ScenarioSet, scenario_id: str, pool: TaskPool, q0:
     if key not in scenarios._final_cache:
         scenarios._final_cache[key] = simulate_scenario(scenarios[scenario_id], pool, scenarios=scenarios, q0=q0)
     return scenarios._final_cache[key]
+
+
+def _published(result: SimulationResult, control_rate: float, publish_rate: float, pool: TaskPool, where: str) -> SimulationResult:
+    """Every n-th sample of a motion controlled at ``control_rate`` (n = control_rate / publish_rate).
+
+    The velocity of a published sample is the one that reaches the next published sample in one publish
+    period (``pin.difference``), so that the :class:`SimulationResult` invariant holds at the publish rate.
+    """
+    ratio = control_rate / publish_rate
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9:
+        msg = f"{where}: control_rate_hz {control_rate:g} must be an integer multiple of rate_hz {publish_rate:g}"
+        raise ConfigError(msg)
+    q = result.configurations[::n]
+    velocities = np.empty((q.shape[0], result.velocities.shape[1]))
+    for k in range(q.shape[0] - 1):
+        velocities[k] = pin.difference(pool.robot.model, q[k], q[k + 1]) * publish_rate
+    velocities[-1] = result.velocities[::n][-1]
+    return SimulationResult(
+        times_s=result.times_s[::n].copy(),
+        configurations=q.copy(),
+        velocities=velocities,
+        task_errors={name: e[::n].copy() for name, e in result.task_errors.items()},
+        limit_violations=result.limit_violations,
+        limited_samples=result.limited_samples,
+    )
 
 
 def _feature_values(pool: TaskPool, stacked: list[str], conf: Configuration) -> dict[str, list[float]]:
@@ -454,7 +516,8 @@ def simulate_scenario(
     """Simulate ``scenario`` (eqs. 1, 3, 4) and return the motion with its ground truth.
 
     ``duration_s``/``rate_hz`` override the scenario's; ``final_of`` references always use the referenced
-    scenario's own duration and rate.
+    scenario's own duration and rate. With ``scenario.control_rate_hz``, the stack runs at that rate and the
+    result holds every n-th control sample (n = control rate / ``rate_hz``, an integer).
     """
     q0 = _initial_configuration(pool, q0)
     stack = build_stack(scenario, pool, q0, scenarios)
@@ -468,7 +531,11 @@ def simulate_scenario(
         )
         for k, (spec, lvl) in enumerate(zip(scenario.stack, stack.levels))
     ]
-    result = stack.simulate(q0, duration_s or scenario.duration_s, rate_hz or scenario.rate_hz)
+    publish_rate = rate_hz or scenario.rate_hz
+    control_rate = scenario.control_rate_hz or publish_rate
+    result = stack.simulate(q0, duration_s or scenario.duration_s, control_rate)
+    if control_rate != publish_rate:
+        result = _published(result, control_rate, publish_rate, pool, f"{scenario.source} scenario {scenario.id!r}")
     conf_end = Configuration(pool.robot, result.configurations[-1])
     names = scenario.task_names
     return ScenarioRun(
@@ -512,11 +579,12 @@ def identifiable_tasks(
     root = pool.robot.root_nq
     checks = []
     for name in scenario.task_names:
-        reduced = Scenario(
-            scenario.id,
-            tuple(TaskSpec(s.task, s.gain, TargetSpec(TargetKind.ABSOLUTE, tuple(targets[s.task])))
-                  for s in scenario.stack if s.task != name),
-            duration, rate, scenario.description, scenario.source,
+        reduced = replace(
+            scenario,
+            stack=tuple(TaskSpec(s.task, s.gain, TargetSpec(TargetKind.ABSOLUTE, tuple(targets[s.task])))
+                        for s in scenario.stack if s.task != name),
+            duration_s=duration,
+            rate_hz=rate,
         )
         if reduced.stack:
             other = simulate_scenario(reduced, pool, scenarios, q0=q0, duration_s=duration, rate_hz=rate)
@@ -602,10 +670,18 @@ def random_stack(
     rate_hz: float = DEFAULT_RATE_HZ,
     max_attempts: int = 50,
     convergence: float = 0.05,
+    posture_gain: float | None = None,
+    joint_limits: JointLimitMode = JointLimitMode.NONE,
+    control_rate_hz: float | None = None,
+    min_limited_share: float = 0.0,
 ) -> ScenarioRun:
     """A random feasible stack of ``min_tasks``-``max_tasks`` pool tasks (:func:`random_task_specs`; priorities
     are their random order), simulated. Stacks whose motion leaves the joint limits, diverges or does not
     converge (every moving task's error below ``convergence`` of its initial one) are redrawn.
+
+    ``posture_gain``, ``joint_limits``, ``control_rate_hz`` are the :class:`Scenario`'s; with enforced joint
+    limits, stacks on which the limits act on fewer than ``min_limited_share`` of the control samples are
+    redrawn too.
     """
     for _ in range(max_attempts):
         specs = random_task_specs(rng, pool, min_tasks, max_tasks, hold_probability)
@@ -613,12 +689,16 @@ def random_stack(
         if not moving:
             continue
         duration = float(np.clip(3.5 / min(moving), 2.0, 7.0))  # ~97 % convergence of the slowest task
-        scenario = Scenario(scenario_id, tuple(specs), duration, rate_hz, "random stack", "random_stack")
+        scenario = Scenario(scenario_id, tuple(specs), duration, rate_hz, "random stack", "random_stack",
+                            posture_gain=posture_gain, joint_limits=joint_limits, control_rate_hz=control_rate_hz)
         try:
             run = simulate_scenario(scenario, pool)
         except (SolverError, ConfigError):
             continue
         if run.result.limit_violations or not np.all(np.isfinite(run.result.configurations)):
+            continue
+        control_samples = (run.result.times_s.size - 1) * (control_rate_hz or rate_hz) / rate_hz + 1
+        if run.result.limited_samples < min_limited_share * control_samples:
             continue
         if all(run.final_errors[s.task] <= max(convergence * run.initial_errors[s.task], 1e-4) for s in specs):
             return run
