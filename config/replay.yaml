@@ -8,5 +8,7 @@
     topics: []               # bag topics to play; empty = all
     remap: []                # ["/joint_states:=/robot/joint_states", ...]
     wait_for: []             # topics needing subscribers before the first message; empty = the JointState topics
+                             # (ground_truth ones excepted)
     wait_subscribers: 1      # subscriptions each of them needs (0 = do not wait)
+    wait_node: recognizer    # only subscriptions of this node count (any namespace); "" = any node
     wait_timeout_s: 30.0     # [s] play anyway after waiting this long (0 = forever)

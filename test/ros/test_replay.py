@@ -64,7 +64,7 @@ def test_replay_publishes_the_recorded_bytes_on_the_selected_remapped_topics_at_
         ros.subscribe(String, "/other", stream)
         replay = start_node(REPLAY, ros_env, tmp_path / "replay.log",
                             args=[str(tmp_path / "bag"), "--rate", "2", "--topics", "/joint_states", "/ground_truth",
-                                  "--remap", "/ground_truth:=/truth"])
+                                  "--remap", "/ground_truth:=/truth", "--wait-node", "test_listener"])
         with nodes(replay):
             ros.spin_until(lambda: replay.poll() is not None, 25.0)
             ros.spin_for(0.5)
@@ -90,7 +90,8 @@ def test_start_offset_skips_the_beginning_and_loop_plays_again(ros_env: dict, tm
     with listener(ros_env) as ros:
         ros.subscribe(JointState, "/joint_states", stream)
         replay = start_node(REPLAY, ros_env, tmp_path / "replay.log",
-                            args=[str(tmp_path / "bag"), "--start-offset", "0.3", "--rate", "4", "--loop"])
+                            args=[str(tmp_path / "bag"), "--start-offset", "0.3", "--rate", "4", "--loop",
+                                  "--wait-node", "test_listener"])
         with nodes(replay):
             assert ros.spin_until(lambda: len(ros.messages["/joint_states"]) >= 3 * 30, 20.0), \
                 (tmp_path / "replay.log").read_text()

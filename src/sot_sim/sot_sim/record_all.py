@@ -18,7 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from task_recognition.bag import STORAGES, BagWriter
-from task_recognition.errors import TaskRecognitionError
+import numpy as np
+
+from task_recognition.errors import ConfigError, SolverError, TaskRecognitionError
 
 from task_recognition.config import config_file
 
@@ -67,12 +69,27 @@ def record(
     pool = scenarios.load_pool()
     recorded = []
     for scenario in selected:
-        run = simulate_scenario(scenario, pool, scenarios, duration_s=duration_s, rate_hz=rate_hz)
+        check_discrete_gains(scenario, rate_hz or scenario.rate_hz)
+        try:
+            run = simulate_scenario(scenario, pool, scenarios, duration_s=duration_s, rate_hz=rate_hz)
+        except (np.linalg.LinAlgError, FloatingPointError) as err:
+            msg = f"scenario {scenario.id}: the simulation diverged ({err})"
+            raise SolverError(msg) from err
         path = bag_directory(out, scenario.id)
         samples = write_run(run, path, pool.robot.actuated_joints, storage)
         size = sum(f.stat().st_size for f in path.iterdir())
         recorded.append(RecordedBag(scenario.id, path, samples, size))
     return recorded
+
+
+def check_discrete_gains(scenario, rate_hz: float) -> None:
+    """Refuse gains the sampled stack cannot follow: ė = −λe integrated over Δt overshoots for λ·Δt > 1."""
+    period = 1.0 / float(rate_hz)
+    for spec in scenario.stack:
+        if spec.gain * period > 1.0:
+            msg = (f"scenario {scenario.id}: {spec.task} gain {spec.gain:g} 1/s × Δt {period:g} s = "
+                   f"{spec.gain * period:g} > 1: the sampled stack of tasks diverges (lower the gain or raise --rate)")
+            raise ConfigError(msg)
 
 
 def _positive(text: str) -> float:
@@ -106,7 +123,8 @@ def parser(prog: str, default_out: Path) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None, prog: str = "record_all", default_out: Path = REPO_BAGS) -> int:
-    """Command line entry point; returns the exit status (1 with a one-line message on bad input)."""
+    """Command line entry point; returns the exit status (2 with a one-line message on bad input, as every
+    command of the project)."""
     args = parser(prog, default_out).parse_args(sys.argv[1:] if argv is None else argv)
     if args.mocap:
         from .mocap import REPO_MOCAP_BAGS, main as mocap_main
@@ -118,7 +136,7 @@ def main(argv: list[str] | None = None, prog: str = "record_all", default_out: P
         recorded = record(args.scenarios, args.out, args.storage, args.duration, args.rate, args.scenarios_file)
     except TaskRecognitionError as err:
         print(f"{prog}: error: {err}", file=sys.stderr)
-        return 1
+        return 2
     for bag in recorded:
         print(f"{bag.path}: scenario {bag.scenario}, {bag.samples} samples, {bag.size_bytes / 1024:.0f} KiB")
     return 0

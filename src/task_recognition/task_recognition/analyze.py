@@ -12,23 +12,45 @@ import argparse
 import json
 from pathlib import Path
 
-from .bag import read_ground_truth, read_trajectory
+from .bag import BASE_POSE_TOPIC, JOINT_STATES_TOPIC, read_ground_truth, read_trajectory
 from .config import config_file
 from .errors import ConfigError
-from .pool import load_pool
+from .pool import TaskPool, load_pool
 from .results import Method, RecognitionResult
 from .reverse_control import RecognitionOptions, recognize
+
+
+def analyze_bag(
+    bag: str | Path, pool: TaskPool, options: RecognitionOptions | None = None, topic: str = JOINT_STATES_TOPIC,
+    base_topic: str | None = BASE_POSE_TOPIC, salvage: bool = False,
+) -> RecognitionResult:
+    """Recognise the tasks of the recording ``bag`` among ``pool``: what ``task-recognition analyze`` prints.
+
+    The JointState messages are read for the robot's joints (split messages merged by stamp, duplicates and
+    impossible samples dropped, see :mod:`task_recognition.joint_samples`); what was repaired or dropped is
+    in the result's ``warnings``. A damaged bag is a :class:`~task_recognition.errors.BagError` unless
+    ``salvage``, which analyses what is readable and says how much. Every failure is a one-line
+    :class:`~task_recognition.errors.TaskRecognitionError` (picklable: safe to call from Dask workers).
+    """
+    robot = pool.robot
+    trajectory = read_trajectory(bag, topic=topic, base_topic=base_topic or None, robot_joints=robot.actuated_joints,
+                                 velocity_limits=robot.velocity_limits(), salvage=salvage)
+    result = recognize(trajectory, pool, options)
+    result.warnings = list(trajectory.warnings) + list(result.warnings)
+    return result
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="task-recognition analyze", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="rosbag2 directory (mcap or sqlite3)")
-    parser.add_argument("--topic", default="/joint_states", help="JointState topic (default: %(default)s)")
-    parser.add_argument("--base-topic", default="/base_pose", help="base PoseStamped topic; absent → left-sole support (default: %(default)s)")
+    parser.add_argument("--topic", default=JOINT_STATES_TOPIC, help="JointState topic (default: %(default)s)")
+    parser.add_argument("--base-topic", default=BASE_POSE_TOPIC, help="base PoseStamped topic; absent → left-sole support (default: %(default)s)")
     parser.add_argument("--pool", type=Path, default=None, help="task pool YAML (default: config/task_pool.yaml)")
     parser.add_argument("--method", choices=[m.value for m in Method], default=Method.ROBUST.value)
     parser.add_argument("--epsilon", type=float, default=None, help="termination threshold on ∫‖Pq̇‖² dt (default: estimated noise floor)")
     parser.add_argument("--skip-ms", type=float, default=0.0, help="ignore the first milliseconds of the motion")
+    parser.add_argument("--salvage", action="store_true",
+                        help="analyse what is readable of a damaged bag (and say how much) instead of refusing it")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     parser.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write Fig. 6/7-style PNG plots to DIR")
     return parser
@@ -62,7 +84,10 @@ def format_table(result: RecognitionResult, truth: dict | None) -> str:
         f"ε = {result.epsilon:.3g}, residual after each projection: "
         + ", ".join(f"{r:.3g}" for r in result.residual_norms)
     )
-    return header + "\n" + "\n".join(lines) + verdict
+    if not result.explained:
+        verdict += f"\nmotion not explained by the pool ({result.unexplained_share:.1%} left)"
+    notes = "".join(f"\nwarning: {line}" for line in result.warnings)
+    return header + "\n" + "\n".join(lines) + verdict + notes
 
 
 def main(argv: list[str]) -> int:
@@ -74,9 +99,9 @@ def main(argv: list[str]) -> int:
         msg = f"--skip-ms must be >= 0, got {args.skip_ms}"
         raise ConfigError(msg)
     pool = load_pool(args.pool if args.pool is not None else config_file("task_pool.yaml"))
-    trajectory = read_trajectory(args.bag, topic=args.topic, base_topic=args.base_topic or None)
+    options = RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms)
+    result = analyze_bag(args.bag, pool, options, topic=args.topic, base_topic=args.base_topic, salvage=args.salvage)
     truth = read_ground_truth(args.bag)
-    result = recognize(trajectory, pool, RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms))
     if args.plot is not None:
         from .plots import write_plots
 

@@ -18,11 +18,12 @@ import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .errors import BagError, TaskRecognitionError
+from .errors import BagError, TaskRecognitionError, TrajectoryError
+from .joint_samples import JointStateAssembler, RepairLog, SpikeFilter, base_step_check, finite_pose, joint_step_check
 from .trajectory import JointTrajectory
 
 JOINT_STATES_TOPIC = "/joint_states"
@@ -243,6 +244,21 @@ class _Reader:
             types[conn.topic] = conn.msgtype
         return [TopicInfo(name, types[name], counts[name]) for name in sorted(counts)]
 
+    def require(self, topic: str, msgtype: str, option: str) -> TopicInfo:
+        """The topic ``topic`` of type ``msgtype``, or a one-line BagError naming ``option`` and the candidates."""
+        types = {t.name: t for t in self.topics()}
+        info = types.get(_absolute(topic))
+        if info is None:
+            have = ", ".join(f"{t.name} ({t.msgtype})" for t in types.values()) or "none"
+            msg = f"bag {self.path}: no topic {_absolute(topic)} (topics: {have})"
+            raise BagError(msg)
+        if info.msgtype != msgtype:
+            others = [t.name for t in types.values() if t.msgtype == msgtype]
+            hint = f"; {msgtype} topics: {', '.join(others)}" if others else f"; the bag has no {msgtype} topic"
+            msg = f"bag {self.path}: {option} {info.name} is a {info.msgtype} topic, not {msgtype}{hint}"
+            raise BagError(msg)
+        return info
+
     def messages(self, topic: str, required: bool = True) -> Iterator[tuple[int, Any]]:
         """``(record time [ns], deserialized message)`` of ``topic`` in record order."""
         topic = _absolute(topic)
@@ -261,6 +277,23 @@ class _Reader:
         except Exception as err:
             msg = f"bag {self.path}: cannot read {topic} ({_describe(err)})"
             raise BagError(msg) from err
+
+    def deserialized(self, topics: list[str], salvage: bool = False,
+                     log: RepairLog | None = None) -> Iterator[tuple[str, Any, int]]:
+        """``(topic, message, record time [ns])`` of ``topics`` in record order; with ``salvage`` reading stops at
+        the first damage (noted in ``log``) instead of raising."""
+        connections = [c for c in self._reader.connections if c.topic in set(topics)]
+        try:
+            for conn, t_ns, raw in self._reader.messages(connections=connections):
+                yield conn.topic, self._reader.deserialize(raw, conn.msgtype), int(t_ns)
+        except BagError:
+            raise
+        except Exception as err:
+            if not salvage:
+                msg = f"bag {self.path}: cannot read {', '.join(topics)} ({_describe(err)}); --salvage analyses what is readable"
+                raise BagError(msg) from err
+            if log is not None:
+                log.add(f"reading stopped at damage ({_describe(err)})")
 
     def raw_messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
         """``(topic, type, record time [ns], CDR bytes)`` of ``topics`` (all if None), in record order.
@@ -325,40 +358,170 @@ def read_ground_truth(path: str | Path, topic: str = GROUND_TRUTH_TOPIC) -> dict
 
 
 def read_trajectory(
-    path: str | Path, topic: str = JOINT_STATES_TOPIC, base_topic: str | None = BASE_POSE_TOPIC
+    path: str | Path, topic: str = JOINT_STATES_TOPIC, base_topic: str | None = BASE_POSE_TOPIC,
+    robot_joints: Sequence[str] | None = None, velocity_limits: Mapping[str, float] | None = None,
+    salvage: bool = False,
 ) -> JointTrajectory:
-    """The joint trajectory of a bag: header stamps, positions by name, base poses matched per stamp.
+    """The joint trajectory of a bag: one sample per header stamp, positions by name, base poses per stamp.
 
-    ``times_s`` are the header stamps relative to the first one (the first sample is at 0 s).
+    ``times_s`` are the header stamps relative to the first one (the first sample is at 0 s). The columns are the
+    joints named in the first messages (only those of ``robot_joints`` when given); ``velocity_limits`` (joint
+    name → rad/s, e.g. from :meth:`RobotModel.velocity_limits`) enables the spike filters of joints and base. Messages are assembled and cleaned by
+    :mod:`task_recognition.joint_samples`: what was repaired or dropped is in the trajectory's ``warnings``.
 
-    Joint names may come in any order in each message (they are re-ordered to the first message's). Base poses
-    are used when ``base_topic`` is present and has a pose for every joint-state stamp; otherwise the
-    trajectory has none (the support foot then defines the base, see :func:`~task_recognition.trajectory.to_configurations`).
+    Base poses are used when ``base_topic`` is present: joint samples without a base pose of the same stamp are
+    dropped (and counted) if they are a few; if most have none, the trajectory has no base poses (the support
+    foot then defines the base, see :func:`~task_recognition.trajectory.to_configurations`) and says so.
     """
     path = Path(path)
-    with _Reader(path) as reader:
-        joint_msgs = list(reader.messages(topic))
-        base_msgs = list(reader.messages(base_topic, required=False)) if base_topic else []
-    if not joint_msgs:
-        msg = f"bag {path}: topic {_absolute(topic)} has no messages"
+    stream = SampleStream(path, topic, base_topic, robot_joints, velocity_limits, salvage)
+    stamps: list[int] = []
+    rows: list[np.ndarray] = []
+    base_by_stamp: dict[int, np.ndarray] = {}
+    for kind, stamp_ns, value in stream:
+        if kind == "joints":
+            stamps.append(stamp_ns)
+            rows.append(value)
+        else:
+            base_by_stamp[stamp_ns] = value
+    if not stamps or len(stamps) < MIN_USABLE_SHARE * stream.stamps:
+        msg = f"bag {path}: {len(stamps)} of {stream.stamps} samples of {_absolute(topic)} usable ({stream.log.main_reason()})"
         raise BagError(msg)
-    names = [str(n) for n in joint_msgs[0][1].name]
-    stamps = np.zeros(len(joint_msgs), dtype=np.int64)
-    positions = np.zeros((len(joint_msgs), len(names)))
-    for k, (_, message) in enumerate(joint_msgs):
-        stamps[k] = _stamp_ns(message.header)
-        row = dict(zip((str(n) for n in message.name), np.asarray(message.position, dtype=float)))
-        if len(message.position) != len(message.name) or any(n not in row for n in names):
-            msg = f"bag {path}: {_absolute(topic)} message {k} does not carry positions of the same joints as the first"
-            raise BagError(msg)
-        positions[k] = [row[n] for n in names]
+    stamp_array = np.asarray(stamps, dtype=np.int64)
+    positions = np.asarray(rows, dtype=float)
     base = None
-    if base_msgs:
-        by_stamp = {_stamp_ns(m.header): pose_to_xyzquat(m.pose) for _, m in base_msgs}
-        if all(int(s) in by_stamp for s in stamps):
-            base = np.array([by_stamp[int(s)] for s in stamps])
-    times_s = (stamps - stamps[0]).astype(float) * 1e-9  # exact to the ns, whatever the epoch
+    if base_by_stamp:
+        has = np.array([int(s) in base_by_stamp for s in stamp_array])
+        missing = int((~has).sum())
+        if missing <= MAX_BASELESS_SHARE * stamp_array.size and has.sum() >= 3:
+            if missing:
+                first = float((stamp_array[~has][0] - stamp_array[0]) * 1e-9)
+                stream.log.add(f"samples dropped: no base pose of the same stamp on {_absolute(base_topic)}", first,
+                               count=missing)
+                stamp_array, positions = stamp_array[has], positions[has]
+            base = np.array([base_by_stamp[int(s)] for s in stamp_array])
+        else:
+            stream.log.add(f"base poses of {_absolute(base_topic)} not used: {missing} of {stamp_array.size} joint "
+                           "samples have none of the same stamp (base reconstructed from the support foot)")
+    times_s = (stamp_array - stamp_array[0]).astype(float) * 1e-9  # exact to the ns, whatever the epoch
     try:
-        return JointTrajectory(times_s, names, positions, base, source=f"bag {path}")
+        return JointTrajectory(times_s, stream.joints, positions, base, source=f"bag {path}",
+                               warnings=stream.log.warnings(), unknown_names=stream.unknown_names)
     except TaskRecognitionError as err:
         raise BagError(str(err)) from err
+
+
+MIN_USABLE_SHARE = 0.5  # fewer usable samples than this share of the stamps: the recording is refused
+MAX_BASELESS_SHARE = 0.05  # joint samples without a base pose are dropped up to this share, else no base is used
+
+
+class SampleStream:
+    """The cleaned samples of a bag's JointState topic and base-pose topic, streamed in record order.
+
+    Iterating yields ``("joints", stamp [ns], positions (n,))`` and ``("base", stamp [ns], [x, y, z, qx, qy,
+    qz, qw])``; memory stays bounded whatever the bag's length (a few messages of look-ahead). ``joints``
+    (the column names: the joints of the first messages, among ``robot_joints`` if given) is known after the
+    first samples; ``log`` holds what was repaired or dropped, and the
+    message counts are compared with the bag's metadata at the end: a bag that holds fewer messages than it
+    says is a :class:`BagError`, or with ``salvage`` a warning saying how much was read.
+    """
+
+    def __init__(self, path: Path, topic: str, base_topic: str | None, robot_joints: Sequence[str] | None = None,
+                 velocity_limits: Mapping[str, float] | None = None, salvage: bool = False) -> None:
+        self.path = Path(path)
+        self.topic = _absolute(topic)
+        self.base_topic = _absolute(base_topic) if base_topic else None
+        self.log = RepairLog(f"bag {self.path}")
+        self.robot_joints = None if robot_joints is None else list(robot_joints)
+        self._joints: list[str] | None = None
+        self.velocity_limits = velocity_limits
+        self.salvage = salvage
+        self.read_counts: dict[str, int] = {}
+        self.stamps = 0  # JointState stamps seen (usable or not)
+        self.unknown_names: list[str] = []  # JointState names that are not joints of the robot
+        self.expected_counts: dict[str, int] = {}
+
+    @property
+    def joints(self) -> list[str]:
+        return list(self._joints or [])
+
+    def __iter__(self) -> Iterator[tuple[str, int, np.ndarray]]:
+        with _Reader(self.path) as reader:
+            types = {t.name: t for t in reader.topics()}
+            reader.require(self.topic, JOINT_STATE_TYPE, "--topic")
+            wanted = [self.topic]
+            if self.base_topic and self.base_topic in types:
+                reader.require(self.base_topic, POSE_STAMPED_TYPE, "--base-topic")
+                wanted.append(self.base_topic)
+            self.expected_counts = {name: types[name].count for name in wanted}
+            self.read_counts = dict.fromkeys(wanted, 0)
+            yield from self._samples(reader, wanted)
+        self._check_counts()
+
+    def _samples(self, reader: "_Reader", wanted: list[str]) -> Iterator[tuple[str, int, np.ndarray]]:
+        source = f"bag {self.path}"
+        assembler = JointStateAssembler(None, self.log, among=self.robot_joints)
+        base_filter = None if self.velocity_limits is None else \
+            SpikeFilter(base_step_check, self.log, "base poses", f"{source}: {self.base_topic}")
+        joint_filter: SpikeFilter | None = None
+        record_time: dict[str, bool] = {}  # per topic: header stamps are 0, record times stand in for them
+        t0_ns: int | None = None
+
+        def joint_samples(samples: list[tuple[int, np.ndarray]]) -> Iterator[tuple[str, int, np.ndarray]]:
+            nonlocal joint_filter
+            for stamp_ns, row in samples:
+                if self._joints is None:
+                    self._joints = list(assembler.joints)
+                if joint_filter is None and self.velocity_limits is not None:
+                    joint_filter = SpikeFilter(joint_step_check(self._limits(), self.joints), self.log,
+                                               "joint samples", f"{source}: {self.topic}", t0_ns)
+                for stamp, value in [(stamp_ns, row)] if joint_filter is None else joint_filter.add(stamp_ns, row):
+                    yield "joints", stamp, value
+
+        try:
+            for topic, message, t_ns in reader.deserialized(wanted, salvage=self.salvage, log=self.log):
+                self.read_counts[topic] += 1
+                stamp = _stamp_ns(message.header)
+                if record_time.setdefault(topic, stamp == 0):
+                    if stamp == 0 and self.read_counts[topic] == 1:
+                        self.log.add(f"{topic}: header stamps are 0, record times used instead")
+                    stamp = int(t_ns)
+                if t0_ns is None:
+                    t0_ns = assembler.t0_ns = stamp
+                    if base_filter is not None:
+                        base_filter.t0_ns = stamp
+                if topic == self.topic:
+                    yield from joint_samples(assembler.add(stamp, message.name, message.position))
+                    continue
+                pose = pose_to_xyzquat(message.pose)
+                if not finite_pose(pose):
+                    self.log.add(f"base poses dropped: non-finite value or zero quaternion on {topic}",
+                                 (stamp - t0_ns) * 1e-9)
+                    continue
+                for stamp_ns, value in [(stamp, pose)] if base_filter is None else base_filter.add(stamp, pose):
+                    yield "base", stamp_ns, value
+            yield from joint_samples(assembler.flush())
+            for stamp, value in [] if joint_filter is None else joint_filter.flush():
+                yield "joints", stamp, value
+            for stamp, value in [] if base_filter is None else base_filter.flush():
+                yield "base", stamp, value
+        except TrajectoryError as err:
+            raise BagError(str(err)) from err
+        if self._joints is None:
+            self._joints = list(assembler.joints or [])
+        self.stamps = assembler.stamps
+        self.unknown_names = list(assembler.ignored)
+
+    def _limits(self) -> np.ndarray:
+        return np.array([float(self.velocity_limits.get(name, np.inf)) for name in self.joints])
+
+    def _check_counts(self) -> None:
+        """Compare the messages read with the counts of the bag's metadata (a damaged bag holds fewer)."""
+        short = {t: (self.read_counts[t], n) for t, n in self.expected_counts.items() if self.read_counts[t] < n}
+        if not short:
+            return
+        text = ", ".join(f"{t}: {got} of {n} messages ({got / n:.0%})" for t, (got, n) in short.items())
+        if not self.salvage:
+            msg = f"bag {self.path}: damaged, readable {text}; --salvage analyses what is readable"
+            raise BagError(msg)
+        self.log.add(f"salvaged {text}")

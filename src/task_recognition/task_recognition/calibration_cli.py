@@ -23,10 +23,14 @@ from .mocap_ik import load_tracked_bodies
 from .robot import load_robot
 
 MOCAP_TOPIC = "/mocap/bodies"
+POSE_ARRAY_TYPE = "geometry_msgs/msg/PoseArray"
+
+
 def read_mocap_bag(path: str | Path, n_bodies: int, topic: str = MOCAP_TOPIC) -> tuple[np.ndarray, np.ndarray]:
     """Stamps (T,) [s, relative to the first frame] and poses (T, B, 7) ``[x, y, z, qx, qy, qz, qw]`` of a mocap topic."""
     times, frames = [], []
     with open_bag(path) as reader:
+        reader.require(topic, POSE_ARRAY_TYPE, "--topic")
         for k, (_, message) in enumerate(reader.messages(topic)):
             if len(message.poses) != n_bodies:
                 msg = f"bag {path}: {topic} message {k} has {len(message.poses)} poses, the tracked-body list has {n_bodies}"

@@ -24,7 +24,8 @@ from .robot import RobotModel
 from .trajectory import JointTrajectory, to_configurations
 
 NOISELESS_SIGMA_RAD = 1e-7  # below this estimated position noise, data are treated as exact
-NOISE_WINDOW = 11  # samples of the local cubic fit used to estimate the position noise
+NOISE_WINDOW = 11  # samples of the local polynomial fit used to estimate the position noise
+NOISE_ORDER = 5  # its order: a cubic reads the curvature of short exact motions (33–140 samples) as noise
 SMOOTHING_WINDOWS_S = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)  # candidate Savitzky–Golay windows [s]
 SMOOTHING_ORDER = 3
 NOISE_TO_MOTION = 0.02  # the window is the shortest whose velocity-noise energy is below this share of the motion
@@ -93,7 +94,7 @@ class PositionNoise:
 
 
 def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
-    """Position noise of ``xi`` (T, n) from the residual of a local cubic fit (computed once).
+    """Position noise of ``xi`` (T, n) from the residual of a local quintic fit (computed once).
 
     The residual of a Savitzky–Golay smoother with centre coefficient h₀ has variance σ² (1 − h₀) for white
     noise. σ uses a median-absolute-deviation estimate (robust to the motion's own curvature); the covariance
@@ -102,8 +103,8 @@ def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
     n = xi.shape[1]
     if xi.shape[0] < 3 * NOISE_WINDOW:
         return PositionNoise(np.zeros(n), np.zeros((n, n)))
-    smooth = savgol_filter(xi, NOISE_WINDOW, SMOOTHING_ORDER, axis=0, mode="interp")
-    h0 = float(savgol_coeffs(NOISE_WINDOW, SMOOTHING_ORDER)[NOISE_WINDOW // 2])
+    smooth = savgol_filter(xi, NOISE_WINDOW, NOISE_ORDER, axis=0, mode="interp")
+    h0 = float(savgol_coeffs(NOISE_WINDOW, NOISE_ORDER)[NOISE_WINDOW // 2])
     residual = (xi - smooth)[NOISE_WINDOW // 2 : -(NOISE_WINDOW // 2)]
     mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     sigma = 1.4826 * mad / np.sqrt(1.0 - h0)

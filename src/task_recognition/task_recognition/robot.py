@@ -105,6 +105,20 @@ class RobotModel:
         """Size of the root joint's configuration (7 for a free flyer, 0 otherwise)."""
         return 7 if self.free_flyer else 0
 
+    @property
+    def controlled_joints(self) -> list[str]:
+        """Actuated joints the stack of tasks drives (all but ``locked_joints``): a recording must carry them."""
+        locked = set(self.locked_joints)
+        return [name for name in self.actuated_joints if name not in locked]
+
+    def velocity_limits(self) -> dict[str, float]:
+        """Velocity limit [rad/s] of every actuated joint (URDF ``<limit velocity>``; inf where unset)."""
+        limits = {}
+        for name in self.actuated_joints:
+            value = float(self.model.velocityLimit[self.model.joints[self.model.getJointId(name)].idx_v])
+            limits[name] = value if 0.0 < value < 1e30 else float("inf")
+        return limits
+
     def frame_id(self, name: str) -> int:
         """Index of frame ``name``; a :class:`ModelError` names the model if it has no such frame."""
         if not self.model.existFrame(name):

@@ -7,7 +7,7 @@ base is absent it is reconstructed by keeping the support frame (the left sole) 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -26,6 +26,8 @@ class JointTrajectory:
         positions: joint positions (T, n) [rad].
         base_poses: base placements (T, 7) ``[x, y, z, qx, qy, qz, qw]`` in the world, or None.
         source: where the data came from (for error messages).
+        warnings: what was repaired or dropped while reading it, one line each (the result's ``warnings``).
+        unknown_names: joint names of the source that were not read (not joints of the robot).
     """
 
     times_s: np.ndarray
@@ -33,6 +35,8 @@ class JointTrajectory:
     positions: np.ndarray
     base_poses: np.ndarray | None = None
     source: str = "trajectory"
+    warnings: list[str] = field(default_factory=list)
+    unknown_names: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.times_s = np.asarray(self.times_s, dtype=float).reshape(-1)
@@ -74,7 +78,8 @@ class JointTrajectory:
     def slice(self, start: int, stop: int | None = None) -> "JointTrajectory":
         """Samples ``start:stop`` as a new trajectory."""
         base = None if self.base_poses is None else self.base_poses[start:stop]
-        return JointTrajectory(self.times_s[start:stop], list(self.joint_names), self.positions[start:stop], base, self.source)
+        return JointTrajectory(self.times_s[start:stop], list(self.joint_names), self.positions[start:stop], base,
+                               self.source, list(self.warnings), list(self.unknown_names))
 
 
 def support_base_placement(robot: RobotModel, q: np.ndarray, support_frame_id: int, oMsupport: pin.SE3) -> pin.SE3:
@@ -90,8 +95,9 @@ def support_base_placement(robot: RobotModel, q: np.ndarray, support_frame_id: i
 def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_frame_id: int | None = None) -> np.ndarray:
     """Configurations (T, nq) of ``trajectory`` on ``robot``.
 
-    Joints the model has but the trajectory lacks keep their reference value; a trajectory that carries
-    none of the model's joints is refused. Without base poses on a free-flyer model, the base is placed so
+    Locked joints (``locked_joints`` of the robot description) the trajectory lacks keep their reference value;
+    a trajectory that lacks any joint the robot controls is refused (holding it at its reference value would
+    explain the motion of another robot), naming the missing joints. Without base poses on a free-flyer model, the base is placed so
     that ``support_frame_id`` stays where it is in the reference configuration.
     """
     trajectory.validate()
@@ -99,6 +105,14 @@ def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_fr
     present = [name for name in robot.actuated_joints if name in index]
     if not present:
         msg = f"{trajectory.source}: none of the robot's joints are in the trajectory (first names: {trajectory.joint_names[:3]})"
+        raise TrajectoryError(msg)
+    missing = [name for name in robot.controlled_joints if name not in index]
+    if missing:
+        unknown = [name for name in trajectory.joint_names if name not in set(robot.actuated_joints)]
+        unknown += [name for name in trajectory.unknown_names if name not in unknown]
+        shown = ", ".join(missing[:4]) + (f" and {len(missing) - 4} more" if len(missing) > 4 else "")
+        extra = f"; names the robot does not have: {', '.join(unknown[:4])}" if unknown else ""
+        msg = f"{trajectory.source}: no positions of {len(missing)} joint(s) the robot controls: {shown}{extra}"
         raise TrajectoryError(msg)
     q = np.tile(robot.q_reference, (trajectory.n_samples, 1))
     q[:, robot.joint_q_indices(present)] = trajectory.positions[:, [index[name] for name in present]]

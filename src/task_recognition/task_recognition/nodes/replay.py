@@ -3,8 +3,14 @@
 Every message goes out on its recorded topic with its recorded type, as the recorded CDR bytes
 (``Publisher.publish(bytes)``: exact, no conversion), at the recorded pace divided by ``rate``. Before the
 first message the node waits until the topics it waits for (default: the bag's ``sensor_msgs/JointState``
-topics) have ``wait_subscribers`` subscriptions, so nothing is lost to discovery; after the last one it waits
-for every reliable subscriber to acknowledge, then exits.
+topics, ``ground_truth`` ones excepted) have ``wait_subscribers`` subscriptions of node ``wait_node`` (default
+``recognizer``; a ``ros2 topic hz`` or any other node does not start the replay), so nothing is lost to
+discovery; after the last one it waits for every reliable subscriber to acknowledge, then exits.
+
+The bag's metadata is checked before playing (its message counts, its time range) and after: a bag that holds
+fewer messages than its metadata says (damaged) is played as far as it can be read, then the node says which
+topics lost how many messages and exits with code 1. Message types are resolved only among the message packages
+the ROS installation declares (ament index ``rosidl_interfaces``): no module named by the data is imported.
 
 Topics named ``ground_truth`` are published reliable + transient_local (late subscribers get them); the other
 streams reliable with a deep history (:data:`~task_recognition.nodes.common.STREAM_QOS`). With a start offset,
@@ -41,6 +47,7 @@ SPECS = [
     ParamSpec("wait_for", list, "published topics that must have subscribers before the first message "
               "(empty: the JointState topics, or all if there are none)"),
     ParamSpec("wait_subscribers", int, "subscriptions each waited-for topic needs (0: do not wait)", low=0, high=1000),
+    ParamSpec("wait_node", str, "only subscriptions of this node count (any namespace; empty: any node)"),
     ParamSpec("wait_timeout_s", float, "play anyway after waiting this long for subscribers [s] (0: forever)",
               low=0.0, high=3600.0),
 ]
@@ -58,6 +65,8 @@ def make_parser() -> argparse.ArgumentParser:
                         help="published topics that need subscribers before playing")
     parser.add_argument("--wait-subscribers", type=int, dest="wait_subscribers", metavar="N",
                         help="subscriptions each waited-for topic needs (0: do not wait)")
+    parser.add_argument("--wait-node", dest="wait_node", metavar="NAME",
+                        help="only subscriptions of node NAME count ('' : any node)")
     parser.add_argument("--wait-timeout", type=float, dest="wait_timeout_s", metavar="S",
                         help="play anyway after S s of waiting (0: forever)")
     return parser
@@ -80,8 +89,23 @@ def parse_remaps(items: list[str]) -> dict[str, str]:
 
 
 def message_class(msgtype: str) -> Any:
-    """The rclpy class of ``pkg/msg/Name`` (None if that message package is not installed)."""
-    package, _, name = msgtype.replace("/msg/", "/").partition("/")
+    """The rclpy class of ``pkg/msg/Name``, or None if no installed message package declares that type.
+
+    The type is looked up in the ament index (resource ``rosidl_interfaces``: the interface files each message
+    package installs) before anything is imported, so a type name found in a bag never imports an arbitrary
+    module (``this/msg/Foo`` would import ``this``)."""
+    from ament_index_python.packages import PackageNotFoundError
+    from ament_index_python.resources import get_resource
+
+    package, sep, name = msgtype.partition("/msg/")
+    if not sep or not package.isidentifier() or not name.isidentifier():
+        return None
+    try:
+        content, _ = get_resource("rosidl_interfaces", package)
+    except (LookupError, PackageNotFoundError, ValueError, OSError):
+        return None
+    if not ({f"msg/{name}.msg", f"msg/{name}.idl"} & set(content.split())):
+        return None
     try:
         return getattr(importlib.import_module(f"{package}.msg"), name)
     except (ImportError, AttributeError):
@@ -111,7 +135,7 @@ def _make_node_class():
             values = declare_parameters(self, SPECS, config_name=NODE_NAME)
             options = make_parser().parse_args(args)
             for key in ("rate", "start_offset_s", "loop", "topics", "remap", "wait_for", "wait_subscribers",
-                        "wait_timeout_s"):
+                        "wait_node", "wait_timeout_s"):
                 if getattr(options, key, None) is not None:
                     values[key] = getattr(options, key)
             for spec in SPECS:
@@ -126,6 +150,14 @@ def _make_node_class():
                 infos = reader.topics()
                 self.bag_start_ns, self.bag_end_ns = reader.time_range_ns()
             available = {info.name: info for info in infos}
+            if sum(info.count for info in infos) == 0:
+                msg = f"bag {self.bag_path}: holds no message (topics: {', '.join(sorted(available)) or 'none'})"
+                raise BagError(msg)
+            duration_s = (self.bag_end_ns - self.bag_start_ns) * 1e-9
+            if values["start_offset_s"] > duration_s:
+                msg = (f"replay: --start-offset {values['start_offset_s']:g} s is past the end of bag {self.bag_path} "
+                       f"({duration_s:.3f} s long)")
+                raise ConfigError(msg)
             selected = [_absolute(t) for t in values["topics"]] or sorted(available)
             missing = [t for t in selected if t not in available]
             if missing:
@@ -152,13 +184,16 @@ def _make_node_class():
             if unknown:
                 msg = f"replay: --wait-for {', '.join(unknown)} is not a played topic ({', '.join(sorted(by_name))})"
                 raise ConfigError(msg)
+            streams = [p for p in self.played.values() if not p.latched and "ground_truth" not in p.bag_topic.split("/")]
             self.wait_for = [by_name[t] for t in wait_for] or \
-                [p for p in self.played.values() if p.msgtype == JOINT_STATE_TYPE] or list(self.played.values())
+                [p for p in streams if p.msgtype == JOINT_STATE_TYPE] or streams or list(self.played.values())
+            self.expected = {p.bag_topic: available[p.bag_topic].count for p in self.played.values()}
+            waiting = f", waiting for node {values['wait_node']!r} on " if values["wait_node"] else ", waiting for "
             self.get_logger().info(
-                f"bag {self.bag_path}: {(self.bag_end_ns - self.bag_start_ns) * 1e-9:.2f} s, playing "
+                f"bag {self.bag_path}: {duration_s:.2f} s, playing "
                 + ", ".join(f"{p.bag_topic}" + (f" as {p.publisher.topic_name}" if p.publisher.topic_name != p.bag_topic
                                                 else "") for p in self.played.values())
-                + f" at rate {values['rate']:g}")
+                + f" at rate {values['rate']:g}" + waiting + ", ".join(p.publisher.topic_name for p in self.wait_for))
             self._wait_started = time.monotonic()
             self._ready_since: float | None = None
             self._timer = self.create_timer(0.05, self._tick)
@@ -168,9 +203,10 @@ def _make_node_class():
             """The waited-for topics have their subscribers, and every subscription the graph knows of on any
             played topic is matched (a node subscribing joint_states and base_pose gets both from the start)."""
             wanted = self.values["wait_subscribers"]
-            lacking = [p.publisher.topic_name for p in self.wait_for if p.publisher.get_subscription_count() < wanted]
             if wanted == 0:
                 return True
+            lacking = [p.publisher.topic_name for p in self.wait_for
+                       if min(p.publisher.get_subscription_count(), self._compatible_subscriptions(p, self.values["wait_node"])) < wanted]
             if not lacking:
                 unmatched = [p.publisher.topic_name for p in self.played.values()
                              if not p.latched and p.publisher.get_subscription_count() < self._compatible_subscriptions(p)]
@@ -187,13 +223,24 @@ def _make_node_class():
                 return True
             return False
 
-        def _compatible_subscriptions(self, played: PlayedTopic) -> int:
-            """Subscriptions to ``played``'s topic known to the graph that can match its publisher's QoS."""
-            from rclpy.qos import QoSCompatibility, qos_check_compatible
+        def _compatible_subscriptions(self, played: PlayedTopic, node_name: str = "") -> int:
+            """Subscriptions to ``played``'s topic known to the graph that can match its publisher (of the node
+            named ``node_name`` only, if given). Reliability and durability decide (``qos_check_compatible`` takes
+            the infinite deadline and lease that the graph reports for defaults as finite ones)."""
+            from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
             qos = LATCHED_QOS if played.latched else STREAM_QOS
-            infos = self.get_subscriptions_info_by_topic(played.publisher.topic_name)
-            return sum(qos_check_compatible(qos, info.qos_profile)[0] != QoSCompatibility.ERROR for info in infos)
+            count = 0
+            for info in self.get_subscriptions_info_by_topic(played.publisher.topic_name):
+                if node_name and info.node_name != node_name:
+                    continue
+                sub = info.qos_profile
+                if qos.reliability == ReliabilityPolicy.BEST_EFFORT and sub.reliability == ReliabilityPolicy.RELIABLE:
+                    continue
+                if qos.durability == DurabilityPolicy.VOLATILE and sub.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+                    continue
+                count += 1
+            return count
 
         def _tick(self) -> None:
             if not self._subscribers_ready():
@@ -203,18 +250,23 @@ def _make_node_class():
 
             passes = 0
             while rclpy.ok():
-                count, elapsed = self._play_once()
+                count, elapsed, lost = self._play_once()
                 passes += 1
                 self.get_logger().info(f"played {count} messages in {elapsed:.2f} s" +
                                        (f" (pass {passes})" if self.values["loop"] else ""))
+                if lost:
+                    self.get_logger().error(f"bag {self.bag_path} is damaged: {lost}")
+                    self.exit_code = 2
+                    break
                 if not self.values["loop"] or count == 0:
                     break
             for played in self.played.values():
                 played.publisher.wait_for_all_acked(self._duration(seconds=5.0))
             self.done = True
 
-        def _play_once(self) -> tuple[int, float]:
-            """Publish the bag once, paced by its record times / rate; (messages published, wall time [s])."""
+        def _play_once(self) -> tuple[int, float, str]:
+            """Publish the bag once, paced by its record times / rate; (messages published, wall time [s], what
+            could not be read: '' when every message the metadata counts was read)."""
             import rclpy
 
             rate = self.values["rate"]
@@ -223,26 +275,34 @@ def _make_node_class():
             t_first = None
             wall_first = time.monotonic()
             count = 0
-            with open_bag(self.bag_path) as reader:
-                for bag_topic, _, t_ns, raw in reader.raw_messages(list(self.played)):
-                    if not rclpy.ok():
-                        break
-                    played = self.played[bag_topic]
-                    if t_ns < offset_ns:
-                        if played.latched:
-                            pending_latched[bag_topic] = raw
-                        continue
-                    if t_first is None:
-                        t_first, wall_first = t_ns, time.monotonic()
-                        for topic, data in pending_latched.items():
-                            self.played[topic].publisher.publish(data)
-                            count += 1
-                    delay = wall_first + (t_ns - t_first) * 1e-9 / rate - time.monotonic()
-                    if delay > 0.0:
-                        time.sleep(delay)
-                    played.publisher.publish(raw)
-                    count += 1
-            return count, time.monotonic() - wall_first
+            read = dict.fromkeys(self.played, 0)
+            damage = ""
+            try:
+                with open_bag(self.bag_path) as reader:
+                    for bag_topic, _, t_ns, raw in reader.raw_messages(list(self.played)):
+                        if not rclpy.ok():
+                            return count, time.monotonic() - wall_first, ""
+                        read[bag_topic] += 1
+                        played = self.played[bag_topic]
+                        if t_ns < offset_ns:
+                            if played.latched:
+                                pending_latched[bag_topic] = raw
+                            continue
+                        if t_first is None:
+                            t_first, wall_first = t_ns, time.monotonic()
+                            for topic, data in pending_latched.items():
+                                self.played[topic].publisher.publish(data)
+                                count += 1
+                        delay = wall_first + (t_ns - t_first) * 1e-9 / rate - time.monotonic()
+                        if delay > 0.0:
+                            time.sleep(delay)
+                        played.publisher.publish(raw)
+                        count += 1
+            except BagError as err:
+                damage = f"reading stopped ({err})"
+            short = [f"{topic}: {read[topic]} of {n} messages" for topic, n in self.expected.items() if read[topic] < n]
+            lost = "; ".join([damage] * bool(damage) + [", ".join(short) + " played (metadata.yaml counts)"] * bool(short))
+            return count, time.monotonic() - wall_first, lost
 
     return ReplayNode
 
