@@ -7,6 +7,8 @@
     pool_file: ""                # "" = the `pool:` of scenarios_file; relative = in the config dir
     duration_s: 0.0              # [s] motion duration; 0 = the scenario's own (3 s for the paper's motions)
     rate_hz: 200.0               # [Hz] sampling rate of the simulation and of joint_states
+    physics: ""                  # "" = the kinematic motion; nominal / soft / stiff = tracked by Talos in MuJoCo (sot_sim/physics.py)
+    physics_file: ""             # "" = the installed/shared config/physics.yaml; relative = in that config dir
     real_time: true              # true: one sample per 1/rate_hz; false: publish as fast as possible
     loop: false                  # start the motion over at its end instead of exiting
     min_subscribers: 1           # wait for this many joint_states subscriptions before the first sample (0 = don't)

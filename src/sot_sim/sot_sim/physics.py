@@ -257,6 +257,7 @@ class PhysicsRun:
     Attributes:
         trajectory: measured joint positions and base poses at the recording rate (what the recognizer sees);
             shorter than the reference when the robot fell.
+        velocities: measured joint velocities (T, n) [rad/s] on the same samples.
         reference: the commanded (kinematic) motion on the same stamps.
         servos: the servo settings used.
         fell: the base dropped or tilted beyond the fall thresholds; ``fall_time_s`` from the motion start.
@@ -268,6 +269,7 @@ class PhysicsRun:
     """
 
     trajectory: JointTrajectory
+    velocities: np.ndarray
     reference: JointTrajectory
     servos: ServoSettings
     fell: bool
@@ -454,6 +456,7 @@ class PhysicsSimulator:
 
         n = times_s.size
         measured = np.zeros((n, len(self.joint_names)))
+        speeds = np.zeros_like(measured)
         bases = np.zeros((n, 7))
         saturated = 0
         limit = servos.torque_limit_scale * self.effort
@@ -463,6 +466,7 @@ class PhysicsSimulator:
         recorded = 0
         for k in range(n):
             measured[k] = d.qpos[self.qpos_index]
+            speeds[k] = d.qvel[self.dof_index]
             bases[k] = _mujoco_to_xyzquat(d.qpos[:7])
             recorded = k + 1
             force = d.qfrc_actuator[self.dof_index]
@@ -485,6 +489,7 @@ class PhysicsSimulator:
         error = (measured - joints_ref[:recorded])[:, self.driven]
         return PhysicsRun(
             trajectory=trajectory,
+            velocities=speeds[:recorded],
             reference=reference,
             servos=servos,
             fell=fell_at is not None,

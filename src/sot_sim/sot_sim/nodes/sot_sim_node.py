@@ -7,6 +7,11 @@ published sample by sample:
 * ``base_pose`` (``geometry_msgs/PoseStamped``, frame ``world``): the free-flyer placement;
 * ``ground_truth`` (``std_msgs/String``, reliable + transient_local): JSON of the executed task set.
 
+With ``physics`` set to a servo setting of ``config/physics.yaml`` (``nominal``, ``soft``, ``stiff``), the
+motion published is the one Talos makes tracking the stack's joints in MuJoCo (:mod:`sot_sim.physics`): the
+measured joint positions and velocities and the measured base pose (a fall is logged; the motion then ends
+there).
+
 Stamps are the simulation times on the node clock, starting when the first sample is published. No sample is
 lost to discovery: the node waits for ``min_subscribers`` subscriptions to ``joint_states`` and the streams are
 reliable with a history deep enough for a whole motion. It exits after the motion unless ``loop``.
@@ -24,6 +29,7 @@ from task_recognition.nodes.common import (LATCHED_QOS, STREAM_QOS, ParamSpec, d
                                            pose_stamped_msg, resolve_config_path, run_node)
 from task_recognition.pool import load_pool
 
+from sot_sim.physics import track_scenario
 from sot_sim.scenarios import load_scenarios, simulate_scenario
 
 NODE_NAME = "sot_sim"
@@ -39,6 +45,10 @@ PARAMETERS = (
     ParamSpec("duration_s", float, "motion duration [s]; 0 = the scenario's own", low=0.0, high=600.0, read_only=True),
     ParamSpec("rate_hz", float, "sampling rate of the simulation and of joint_states [Hz]", low=1.0, high=2000.0,
               read_only=True),
+    ParamSpec("physics", str, "'' = the kinematic motion; a servo setting of physics_file (nominal, soft, stiff) = "
+              "the motion Talos makes tracking it in MuJoCo (measured joints and base pose)", read_only=True),
+    ParamSpec("physics_file", str, "physics setup; empty = the shared config/physics.yaml, relative = in the config "
+              "directory", read_only=True),
     ParamSpec("real_time", bool, "publish one sample per 1/rate_hz (false: as fast as possible)", read_only=True),
     ParamSpec("loop", bool, "start the motion over at its end instead of exiting", read_only=True),
     ParamSpec("min_subscribers", int, "joint_states subscriptions to wait for before the first sample (0: don't wait)",
@@ -74,6 +84,12 @@ def _make_node_class():
             run = simulate_scenario(scenario, pool, scenarios, duration_s=p["duration_s"] or None, rate_hz=p["rate_hz"])
             self.trajectory = run.trajectory(pool.robot.actuated_joints)
             self.velocities = run.joint_velocities()
+            if p["physics"]:
+                motion = track_scenario(run, pool.robot, p["physics"], resolve_config_path(p["physics_file"] or "physics.yaml", "sot_sim"))
+                self.trajectory, self.velocities = motion.trajectory, motion.velocities
+                self.get_logger().info(f"physics ({p['physics']} servos): joint tracking RMS {motion.tracking_rms_rad:.4f} rad")
+                if motion.fell:
+                    self.get_logger().warn(f"scenario {scenario.id}: the robot fell at t={motion.fall_time_s:.3f} s; the motion ends there")
             if run.result.limit_violations:
                 first = run.result.limit_violations[0]
                 self.get_logger().warn(f"scenario {scenario.id}: joint {first[1]} leaves its limits at t={first[0]:.3f} s")
