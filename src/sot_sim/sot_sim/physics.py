@@ -543,19 +543,13 @@ def physics_simulator(robot: RobotModel, setup_path: str | Path | None = None) -
     return entry[1]
 
 
-def random_standing_stack(rng: np.random.Generator, pool, scenario_id: str = "random", max_draws: int = 50,
-                          **kwargs: Any) -> "ScenarioRun":
-    """A random stack of :func:`sot_sim.scenarios.random_stack` (same draws, ``kwargs`` passed on) that keeps
-    both feet on the floor: stacks without ``two_feet`` are redrawn, since the kinematic stack then moves the
-    right foot freely (up to 30 cm), which a robot standing on the floor cannot track."""
+def random_standing_stack(rng: np.random.Generator, pool, scenario_id: str = "random", **kwargs: Any) -> "ScenarioRun":
+    """A random stack of :func:`sot_sim.scenarios.random_stack` (``kwargs`` passed on) that keeps both feet on the
+    floor: draws without ``two_feet`` are redrawn, since the kinematic stack then moves the right foot freely (up
+    to 30 cm), which a robot standing on the floor cannot track."""
     from .scenarios import random_stack
 
-    for _ in range(max_draws):
-        run = random_stack(rng, pool, scenario_id=scenario_id, **kwargs)
-        if "two_feet" in run.scenario.task_names:
-            return run
-    msg = f"random_standing_stack: no stack holding both feet in {max_draws} draws"
-    raise ConfigError(msg)
+    return random_stack(rng, pool, scenario_id=scenario_id, required_tasks=("two_feet",), **kwargs)
 
 
 def track_scenario(run: "ScenarioRun", robot: RobotModel, servos: ServoSettings | str = "nominal",

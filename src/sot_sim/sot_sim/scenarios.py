@@ -674,6 +674,7 @@ def random_stack(
     joint_limits: JointLimitMode = JointLimitMode.NONE,
     control_rate_hz: float | None = None,
     min_limited_share: float = 0.0,
+    required_tasks: tuple[str, ...] = (),
 ) -> ScenarioRun:
     """A random feasible stack of ``min_tasks``-``max_tasks`` pool tasks (:func:`random_task_specs`; priorities
     are their random order), simulated. Stacks whose motion leaves the joint limits, diverges or does not
@@ -681,10 +682,12 @@ def random_stack(
 
     ``posture_gain``, ``joint_limits``, ``control_rate_hz`` are the :class:`Scenario`'s; with enforced joint
     limits, stacks on which the limits act on fewer than ``min_limited_share`` of the control samples are
-    redrawn too.
+    redrawn too, and so are draws without every task of ``required_tasks`` (before simulating them).
     """
     for _ in range(max_attempts):
         specs = random_task_specs(rng, pool, min_tasks, max_tasks, hold_probability)
+        if not set(required_tasks) <= {s.task for s in specs}:
+            continue
         moving = [s.gain for s in specs if not s.hold]
         if not moving:
             continue
