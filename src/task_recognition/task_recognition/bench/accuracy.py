@@ -1,14 +1,16 @@
 """``task-recognition bench accuracy``: exact-set accuracy, per-task precision/recall, gain and target errors.
 
-Motions: (a) the nine paper motions of ``config/scenarios.yaml``; (b) random stacks (2–6 pool tasks, random
-feasible targets, gains 0.5–5, random priorities, seeded) from :func:`sot_sim.scenarios.random_stack`,
-noiseless. The truth of a motion is the set of its *identifiable* tasks: a task whose removal from the stack
-would not change the motion (:func:`sot_sim.scenarios.identifiable_tasks`) cannot be known from it and is not
-counted. Both methods run on the same motions.
+The motions come from benchmark families (:mod:`task_recognition.bench.families`; ``--list`` shows them):
+by default ``paper`` (the nine paper motions of ``config/scenarios.yaml``) and ``random`` (random stacks of
+2–6 pool tasks, noiseless); ``--mocap`` is ``--family mocap``: the same motions through the simulated
+motion-capture chain (eq. 10–12) at three noise levels (0.5 mm / 0.25°, 1 mm / 0.5°, 2 mm / 1°). The truth of a
+motion is the set of its *identifiable* tasks. Both methods run on the same motions.
 
-``--mocap`` observes every motion through the simulated motion-capture chain instead (eq. 10–12: mocap of the
-simulated robot, calibration on a static recording, per-frame IK) at three noise levels
-(0.5 mm / 0.25°, 1 mm / 0.5°, 2 mm / 1°, with the default occlusion rate) and reports the same figures per level.
+Every motion is built and recognised by one call of :func:`evaluate`, in a Dask worker (``--jobs N``: a local
+cluster of N processes; ``--scheduler ADDRESS``: an existing cluster; ``--jobs 1``: in this process). The
+report has one section per family (or per ``params["section"]`` of its specs): the tables below, the motions
+excluded from scoring (e.g. a fall) and, for motions with stack switches, the share of true switch times that
+a segment boundary of the result finds within 50 ms.
 """
 
 from __future__ import annotations
@@ -22,20 +24,63 @@ import numpy as np
 import pinocchio as pin
 
 from ..config import config_file
+from ..errors import ConfigError
+from ..parallel import default_jobs, run_all
 from ..pool import TaskPool, load_pool
+from ..progress import set_quiet
 from ..results import Method, RecognitionResult
 from ..reverse_control import RecognitionOptions, recognize
+from .families import FAMILIES, SWITCH_TOLERANCE_S, MotionSpec, load_family
+
+DEFAULT_FAMILIES = ("paper", "random")
 
 
 @dataclass
 class Case:
-    """One benchmark motion and what each method found in it."""
+    """One benchmark motion, its truth and what each method found in it (what a worker sends back)."""
 
     name: str
     truth: list[str]
     truth_gains: dict[str, float]  # moving tasks only
     truth_targets: dict[str, list[float]]
     found: dict[str, RecognitionResult] = field(default_factory=dict)
+    family: str = ""
+    section: str = ""
+    excluded: str | None = None
+    switch_times_s: list[float] = field(default_factory=list)
+    truth_segments: list[list[str]] = field(default_factory=list)
+
+
+def evaluate(spec: MotionSpec, methods: tuple[str, ...], pool_file: str) -> Case:
+    """Build the motion of ``spec`` and recognise it with every method (runs in a worker).
+
+    Each spec gets a freshly loaded pool, so no task state is carried from one motion to the next whatever the
+    order in which a worker receives them. The fits kept for plots are dropped from the results sent back.
+    """
+    pool = load_pool(pool_file)
+    family = load_family(spec.family)
+    motion = family.build(spec, pool)
+    case = Case(motion.name, list(motion.truth), dict(motion.truth_gains), dict(motion.truth_targets),
+                family=spec.family, section=spec.params.get("section", family.description), excluded=motion.excluded,
+                switch_times_s=list(motion.switch_times_s), truth_segments=[list(s) for s in motion.truth_segments])
+    if motion.excluded is None:
+        for method in methods:
+            result = recognize(motion.trajectory, pool, RecognitionOptions(method=Method(method)))
+            result.first_iteration_fits = []
+            case.found[method] = result
+    return case
+
+
+def switches_found(cases: list[Case], method: str, tolerance_s: float = SWITCH_TOLERANCE_S) -> dict:
+    """How many true stack switches a segment boundary of ``method``'s results finds within ``tolerance_s``."""
+    true_count = found = 0
+    for case in cases:
+        boundaries = np.array([seg.start_s for seg in case.found[method].segments[1:]])
+        for t in case.switch_times_s:
+            true_count += 1
+            found += bool(boundaries.size and np.min(np.abs(boundaries - t)) <= tolerance_s)
+    return {"switches": true_count, "found": found, "share": found / true_count if true_count else None,
+            "tolerance_s": tolerance_s}
 
 
 def target_errors(kind: str, truth: list[float], found: list[float]) -> tuple[float | None, float | None]:
@@ -103,55 +148,23 @@ def summarise(cases: list[Case], method: Method, pool: TaskPool) -> dict:
     }
 
 
-def make_case(name: str, run, pool: TaskPool, scenarios) -> Case:
-    from sot_sim.scenarios import identifiable_tasks
-
-    identifiable = {check.task for check in identifiable_tasks(run, pool, scenarios) if check.identifiable}
-    truth = [gt.name for gt in run.ground_truth if gt.name in identifiable]
-    gains = {gt.name: gt.gain for gt in run.ground_truth if gt.gain is not None and gt.name in identifiable}
-    targets = {gt.name: gt.target for gt in run.ground_truth}
-    return Case(name, truth, gains, targets)
-
-
-MOCAP_LEVELS = ((0.0005, 0.25), (0.001, 0.5), (0.002, 1.0))  # (σ_p [m], σ_o [deg]) per body and axis
-
-
-def analyse(case: Case, run, pool: TaskPool, methods: list[Method], mocap: tuple[float, float] | None = None, seed: int = 0) -> None:
-    if mocap is None:
-        trajectory = run.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
-    else:
-        from sot_sim.mocap import MocapNoise, mocap_chain
-
-        noise = MocapNoise(position_std_m=mocap[0], orientation_std_deg=mocap[1])
-        trajectory = mocap_chain(run, noise=noise, seed=seed, robot=pool.robot)
-    for method in methods:
-        case.found[method.value] = recognize(trajectory, pool, RecognitionOptions(method=method))
-
-
 def format_report(report: dict) -> str:
     lines = []
-    sections = [("", report)] + [
-        (f"mocap {lv['position_std_mm']:g} mm / {lv['orientation_std_deg']:g}°: ", lv) for lv in report.get("mocap", [])
-    ]
-    for prefix, section in sections:
-        lines += _format_section(prefix, section)
+    for section in report["sections"]:
+        lines += _format_section(section)
     lines.append(f"elapsed {report['elapsed_s']:.0f} s")
     return "\n".join(lines)
 
 
-def _format_section(prefix: str, report: dict) -> list[str]:
+def _format_section(section: dict) -> list[str]:
     lines = []
-    for part in ("paper_motions", "random_stacks"):
-        if part not in report:
-            continue
-        first = next(iter(report[part].values()))
-        lines.append(f"## {prefix}{part.replace('_', ' ')} ({first['cases']} motions)")
+    methods = section["methods"]
+    scored = section["motions"] - len(section["excluded"])
+    lines.append(f"## {section['section']} ({scored} motions)")
+    if methods:
         lines.append("| method | exact sets | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
         lines.append("|---|---|---|---|---|---|")
-        for method in report[part]:
-            s = report[part][method]
-            if s is None:
-                continue
+        for method, s in methods.items():
             g, p, r = s["gain_rel_error_pct"], s["target_position_error_mm"], s["target_orientation_error_deg"]
             fmt = lambda d, k: f"{d[k]:.3g}" if d.get("n") else "–"  # noqa: E731
             within = f"{100 * s['gains_within_2pct']:.1f} %" if s["gains_within_2pct"] is not None else "–"
@@ -160,58 +173,93 @@ def _format_section(prefix: str, report: dict) -> list[str]:
                 f"| {fmt(p, 'median')} / {fmt(p, 'max')} | {fmt(r, 'median')} / {fmt(r, 'max')} |"
             )
         lines.append("")
-        methods = list(report[part])
         lines.append("| task | " + " | ".join(f"{m} precision / recall" for m in methods) + " |")
         lines.append("|---|" + "---|" * len(methods))
-        for name in first["per_task"]:
+        for name in next(iter(methods.values()))["per_task"]:
             cells = []
             for method in methods:
-                pt = report[part][method]["per_task"][name]
+                pt = methods[method]["per_task"][name]
                 p = "–" if pt["precision"] is None else f"{pt['precision']:.3f}"
                 r = "–" if pt["recall"] is None else f"{pt['recall']:.3f}"
                 cells.append(f"{p} / {r} (n={pt['support']})")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
+    if section["switch_detection"]:
+        lines.append(f"| method | true switches found within {1000 * SWITCH_TOLERANCE_S:.0f} ms |")
+        lines.append("|---|---|")
+        for method, sw in section["switch_detection"].items():
+            share = "–" if sw["share"] is None else f"{100 * sw['share']:.1f} %"
+            lines.append(f"| {method} | {sw['found']}/{sw['switches']} ({share}) |")
+        lines.append("")
+    if section["excluded"]:
+        reasons: dict[str, list[str]] = {}
+        for item in section["excluded"]:
+            reasons.setdefault(item["reason"], []).append(item["case"])
+        lines.append(f"excluded from scoring: {len(section['excluded'])} of {section['motions']} motions ("
+                     + "; ".join(f"{reason}: {', '.join(names)}" for reason, names in reasons.items()) + ")")
+        lines.append("")
     return lines
 
 
-def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="task-recognition bench accuracy", description=__doc__.splitlines()[0])
-    parser.add_argument("--count", type=int, default=200, help="number of random stacks (default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--scenarios", default=None, help="scenario file (default: config/scenarios.yaml)")
-    parser.add_argument("--methods", default="robust,paper", help="comma-separated (default: %(default)s)")
-    parser.add_argument("--mocap", action="store_true", help="observe the motions through the simulated mocap + IK chain")
-    parser.add_argument("--json", action="store_true")
-    args = parser.parse_args(argv)
-    from sot_sim.scenarios import load_scenarios, random_stack, simulate_scenario
+def report_sections(cases: list[Case], methods: list[str], pool: TaskPool) -> list[dict]:
+    """One section per ``case.section`` (in order of first appearance): scores, exclusions, switches."""
+    order: dict[str, list[Case]] = {}
+    for case in cases:
+        order.setdefault(case.section, []).append(case)
+    sections = []
+    for name, members in order.items():
+        scored = [c for c in members if c.excluded is None]
+        with_switches = [c for c in scored if c.switch_times_s]
+        sections.append({
+            "section": name,
+            "family": members[0].family,
+            "motions": len(members),
+            "excluded": [{"case": c.name, "reason": c.excluded} for c in members if c.excluded is not None],
+            "methods": {m: summarise(scored, Method(m), pool) for m in methods} if scored else {},
+            "switch_detection": {m: switches_found(with_switches, m) for m in methods} if with_switches else None,
+        })
+    return sections
 
-    methods = [Method(m) for m in args.methods.split(",")]
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="task-recognition bench accuracy", description=__doc__.splitlines()[0])
+    parser.add_argument("--family", default=None,
+                        help=f"comma-separated benchmark families (default: {','.join(DEFAULT_FAMILIES)}; --list shows them)")
+    parser.add_argument("--mocap", action="store_true", help="same as --family mocap")
+    parser.add_argument("--list", action="store_true", help="list the benchmark families and exit")
+    parser.add_argument("--count", type=int, default=200, help="motions per generated family (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--methods", default="robust,paper", help="comma-separated (default: %(default)s)")
+    parser.add_argument("--jobs", type=int, default=None, help="Dask worker processes (default: the CPU cores; 1: in this process)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (e.g. tcp://host:8786)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true")
+    return parser
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    if args.list:
+        for name in FAMILIES:
+            print(f"{name:<28} {load_family(name).description}")
+        return 0
+    if args.count < 0:
+        raise ConfigError(f"--count must be >= 0, got {args.count}")
+    if args.mocap and args.family:
+        raise ConfigError("--mocap is --family mocap: give one of them")
+    names = ["mocap"] if args.mocap else (args.family.split(",") if args.family else list(DEFAULT_FAMILIES))
+    families = [load_family(name.strip()) for name in names]
+    try:
+        methods = [Method(m).value for m in args.methods.split(",")]
+    except ValueError as err:
+        raise ConfigError(f"--methods: {err}") from None
+    set_quiet(args.quiet)
     start = time.perf_counter()
-    scenarios = load_scenarios(args.scenarios or config_file("scenarios.yaml"))
-    pool = load_pool(scenarios.pool_file)
-    report: dict = {}
-    levels: list[tuple[float, float] | None] = list(MOCAP_LEVELS) if args.mocap else [None]
-    runs = [(f"motion {sc.id}", simulate_scenario(sc, pool, scenarios), scenarios) for sc in scenarios]
-    rng = np.random.default_rng(args.seed)
-    random_runs = [(f"random {k:03d}", random_stack(rng, pool, scenario_id=f"r{k:03d}"), None) for k in range(args.count)]
-    for level in levels:
-        part: dict = {}
-        for label, batch in (("paper_motions", runs), ("random_stacks", random_runs)):
-            if not batch:
-                continue
-            cases = []
-            for k, (name, run, refs) in enumerate(batch):
-                case = make_case(name, run, pool, refs)
-                analyse(case, run, pool, methods, level, seed=args.seed + k)
-                cases.append(case)
-            part[label] = {m.value: summarise(cases, m, pool) for m in methods}
-        if level is None:
-            report.update(part)
-        else:
-            report.setdefault("mocap", []).append(
-                {"position_std_mm": level[0] * 1000.0, "orientation_std_deg": level[1], **part}
-            )
-    report["elapsed_s"] = time.perf_counter() - start
+    pool_file = str(config_file("task_pool.yaml"))
+    specs = [spec for family in families for spec in family.specs(args.count, args.seed)]
+    cases = list(run_all(evaluate, specs, tuple(methods), pool_file, jobs=args.jobs or default_jobs(),
+                         scheduler=args.scheduler, desc="bench accuracy"))
+    report = {"families": names, "sections": report_sections(cases, methods, load_pool(pool_file)),
+              "elapsed_s": time.perf_counter() - start}
     print(json.dumps(report, indent=1) if args.json else format_report(report))
     return 0

@@ -1,0 +1,87 @@
+"""Benchmark families: the registry of motion generators that ``task-recognition bench accuracy`` evaluates.
+
+A *family* turns ``(count, seed)`` into small picklable :class:`MotionSpec` (cheap, in the driver process) and
+one spec into a :class:`BenchMotion` (the expensive part — simulation, mocap, physics — done in a Dask worker,
+see :mod:`task_recognition.bench.accuracy`). The truth of a motion is its set of *identifiable* tasks.
+
+Adding a family: write an object with ``name``, ``description``, ``specs(count, seed)`` and
+``build(spec, pool)`` (the :class:`Family` protocol) in any importable module, and add one line to
+:data:`FAMILIES` (``"name": "module:attribute"``; imported only when the family is used). Optional
+``params`` keys read by the engine:
+
+* ``"section"`` (str): the report groups motions by it (default: the family's ``description``); e.g. the
+  mocap family has one section per noise level and motion source.
+
+A family whose motions contain stack switches fills ``BenchMotion.switch_times_s`` (and ``truth_segments``):
+the report then gives the share of true switch times found within :data:`SWITCH_TOLERANCE_S` by a segment
+boundary of the result. A motion that is not a fair test (the simulated robot fell, the physics diverged)
+is returned with ``excluded`` set to a one-word reason: counted and listed, never scored.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from ..errors import ConfigError
+from ..pool import TaskPool
+from ..trajectory import JointTrajectory
+
+SWITCH_TOLERANCE_S = 0.05  # a true stack switch counts as found if a segment boundary is this close [s]
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    """What a worker needs to build one motion: small and picklable (generation happens in the worker)."""
+
+    family: str  # registry key, e.g. "pink+posture"
+    name: str  # e.g. "pink+posture 017"
+    seed: int
+    params: dict[str, Any] = field(default_factory=dict)  # family-specific, JSON-able
+
+
+@dataclass
+class BenchMotion:
+    """One motion as the recognizer sees it, with its truth."""
+
+    name: str
+    trajectory: JointTrajectory  # what the recognizer sees
+    truth: list[str]  # identifiable task names
+    truth_gains: dict[str, float]  # moving tasks only
+    truth_targets: dict[str, list[float]]
+    excluded: str | None = None  # e.g. "fell": counted, not scored
+    switch_times_s: list[float] = field(default_factory=list)  # true stack switches (from first sample)
+    truth_segments: list[list[str]] = field(default_factory=list)  # truth per constant stack, if switches
+
+
+class Family(Protocol):
+    """A generator of benchmark motions."""
+
+    name: str
+    description: str
+
+    def specs(self, count: int, seed: int) -> list[MotionSpec]: ...
+
+    def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion: ...
+
+
+# family name -> "module:attribute" (lazy import), one line per family
+FAMILIES: dict[str, str] = {
+    "paper": "task_recognition.bench.scenario_families:PAPER",
+    "random": "task_recognition.bench.scenario_families:RANDOM",
+    "mocap": "task_recognition.bench.scenario_families:MOCAP",
+}
+
+
+def load_family(name: str) -> Family:
+    """The family registered as ``name`` (its module is imported now)."""
+    if name not in FAMILIES:
+        msg = f"unknown benchmark family {name!r} (known: {', '.join(FAMILIES)})"
+        raise ConfigError(msg)
+    module, _, attribute = FAMILIES[name].partition(":")
+    family = getattr(importlib.import_module(module), attribute)
+    if family.name != name:
+        msg = f"benchmark family {FAMILIES[name]} is named {family.name!r}, registered as {name!r}"
+        raise ConfigError(msg)
+    return family
