@@ -11,7 +11,7 @@ import importlib
 from ..errors import ConfigError
 
 BENCHMARKS = {
-    "accuracy": ("task_recognition.bench.accuracy", "recognition accuracy on the paper motions and random stacks"),
+    "accuracy": ("task_recognition.bench.accuracy", "recognition accuracy per benchmark family (paper motions, random stacks, mocap, ...)"),
     "speed": ("task_recognition.bench.speed", "analysis time of a 500-sample motion vs the Jacobian floor"),
     "ik": ("task_recognition.bench.ik", "mocap IK accuracy and time per frame, against pink"),
 }

@@ -1,0 +1,97 @@
+"""Benchmark families and the accuracy engine: the registry contract, the scoring of one motion, the report."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import pytest
+
+from task_recognition.bench import accuracy
+from task_recognition.bench.accuracy import Case, evaluate, format_report, report_sections, switches_found
+from task_recognition.bench.families import FAMILIES, MotionSpec, load_family
+from task_recognition.errors import ConfigError
+from task_recognition.results import Method, RecognitionResult, SegmentResult
+
+from task_recognition.config import config_file
+
+POOL_FILE = str(config_file("task_pool.yaml"))
+
+
+@pytest.mark.parametrize("name", ["paper", *[n for n in FAMILIES if n not in ("paper", "random", "mocap")]])
+def test_every_family_gives_small_picklable_json_specs(name):
+    """A spec crosses process boundaries (pickle) and reports (JSON); names are unique within a family."""
+    family = load_family(name)
+    specs = family.specs(2, 0)
+    assert specs and all(isinstance(s, MotionSpec) and s.family == name for s in specs)
+    assert len({s.name for s in specs}) == len(specs)
+    for spec in specs:
+        assert pickle.loads(pickle.dumps(spec)) == spec
+        json.dumps(spec.params)
+
+
+def test_unknown_family_is_a_one_line_error():
+    with pytest.raises(ConfigError, match="unknown benchmark family 'nope'"):
+        load_family("nope")
+
+
+def test_random_specs_rebuild_exactly_the_sequential_draws(pool):
+    """The k-th random spec rebuilds the k-th stack drawn from one generator, as the benchmark always did."""
+    import numpy as np
+    from sot_sim.scenarios import random_stack
+
+    specs = load_family("random").specs(2, 3)
+    json.dumps([s.params for s in specs])
+    rng = np.random.default_rng(3)
+    for k, spec in enumerate(specs):
+        expected = random_stack(rng, pool, scenario_id=f"r{k:03d}")
+        rebuilt, _ = load_family("random").simulate(spec, pool)
+        assert rebuilt.scenario == expected.scenario
+        assert np.array_equal(rebuilt.result.configurations, expected.result.configurations)
+
+
+def test_evaluate_recognises_a_paper_motion_exactly():
+    """Paper motion 2a through the engine's worker function: the robust method finds the identifiable truth."""
+    spec = next(s for s in load_family("paper").specs(0, 0) if s.params["scenario"] == "2a")
+    case = pickle.loads(pickle.dumps(evaluate(spec, ("robust",), POOL_FILE)))
+    assert case.section == "paper motions" and case.excluded is None
+    assert sorted(case.found["robust"].names) == sorted(case.truth) and case.truth
+    assert case.found["robust"].first_iteration_fits == []  # not shipped back from workers
+
+
+def _result(names: list[str], segment_starts: list[float] = ()) -> RecognitionResult:
+    from task_recognition.results import DetectedTask
+
+    tasks = [DetectedTask(n, k + 1, 0.0, 1.0, [0.0]) for k, n in enumerate(names)]
+    segments = [SegmentResult(t, t + 1.0, RecognitionResult(Method.ROBUST, tasks, 1.0, [0.0], 0.0, 1e-6, 10, 1.0))
+                for t in segment_starts]
+    return RecognitionResult(Method.ROBUST, tasks, 1.0, [0.0], 0.0, 1e-6, 10, 1.0, segments=segments)
+
+
+def test_switches_count_as_found_only_within_50_ms():
+    cases = [Case("a", ["com"], {}, {}, {"robust": _result(["com"], [0.0, 1.04, 2.2])}, switch_times_s=[1.0, 2.0]),
+             Case("b", ["com"], {}, {}, {"robust": _result(["com"])}, switch_times_s=[1.5])]
+    found = switches_found(cases, "robust")
+    assert (found["switches"], found["found"]) == (3, 1)
+
+
+def test_report_lists_excluded_motions_and_scores_only_the_others(pool):
+    cases = [Case("m0", ["com"], {}, {}, {"robust": _result(["com"])}, family="f", section="f motions"),
+             Case("m1", ["com"], {}, {}, {}, family="f", section="f motions", excluded="fell"),
+             Case("m2", ["com", "gaze"], {}, {}, {"robust": _result(["com"], [0.0, 0.5])}, family="f",
+                  section="f motions", switch_times_s=[0.52])]
+    sections = report_sections(cases, ["robust"], pool)
+    assert len(sections) == 1
+    section = sections[0]
+    assert section["motions"] == 3 and section["methods"]["robust"]["cases"] == 2
+    assert section["methods"]["robust"]["exact"] == 1
+    assert section["excluded"] == [{"case": "m1", "reason": "fell"}]
+    text = format_report({"sections": sections, "elapsed_s": 1.0})
+    assert "## f motions (2 motions)" in text
+    assert "excluded from scoring: 1 of 3 motions (fell: m1)" in text
+    assert "| robust | 1/1 (100.0 %) |" in text
+
+
+def test_cli_rejects_mocap_with_family():
+    with pytest.raises(ConfigError, match="--mocap is --family mocap"):
+        accuracy.main(["--mocap", "--family", "paper"])
