@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 
 import pytest
 
@@ -14,12 +17,26 @@ def _error_row(item, err):
     return ("error", item, type(err).__name__)
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_results_come_in_input_order_and_errors_stay_per_item(jobs):
-    """jobs=2 is a real LocalCluster of two worker processes; jobs=1 runs in this process."""
-    items = [16.0, 1.0, -1.0, 9.0, 4.0]
-    out = list(run_all(math.sqrt, items, jobs=jobs, desc="test", on_error=_error_row))
-    assert out == [4.0, 1.0, ("error", -1.0, "ValueError"), 3.0, 2.0]
+ITEMS = [16.0, 1.0, -1.0, 9.0, 4.0]
+EXPECTED = [4.0, 1.0, ["error", -1.0, "ValueError"], 3.0, 2.0]
+
+
+def test_results_come_in_input_order_and_errors_stay_per_item_in_process():
+    assert [list(r) if isinstance(r, tuple) else r for r in run_all(math.sqrt, ITEMS, jobs=1, on_error=_error_row)] == EXPECTED
+
+
+def test_results_come_in_input_order_and_errors_stay_per_item_on_a_local_cluster():
+    """A real LocalCluster of two worker processes (in a child process: its Dask client and multiprocessing
+    helpers must not outlive the test)."""
+    script = (
+        "import json, math\n"
+        "from task_recognition.parallel import run_all\n"
+        f"out = list(run_all(math.sqrt, {ITEMS!r}, jobs=2, on_error=lambda i, e: ('error', i, type(e).__name__)))\n"
+        "print(json.dumps(out))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.splitlines()[-1]) == EXPECTED
 
 
 def test_without_on_error_the_exception_propagates():
@@ -32,4 +49,4 @@ def test_bad_job_count_and_unreachable_scheduler_are_one_line_errors(monkeypatch
     with pytest.raises(ConfigError, match="--jobs must be >= 1"):
         list(run_all(math.sqrt, [1.0], jobs=0))
     with pytest.raises(ConfigError, match="cannot connect to the Dask scheduler tcp://127.0.0.1:9"):
-        list(run_all(math.sqrt, [1.0], jobs=2, scheduler="tcp://127.0.0.1:9"))
+        list(run_all(math.sqrt, [1.0], jobs=1, scheduler="tcp://127.0.0.1:9"))

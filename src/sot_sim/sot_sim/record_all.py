@@ -21,6 +21,7 @@ from task_recognition.bag import STORAGES, BagWriter
 import numpy as np
 
 from task_recognition.errors import ConfigError, SolverError, TaskRecognitionError
+from task_recognition.progress import progress_bar, set_quiet
 
 from task_recognition.config import config_file
 
@@ -68,17 +69,19 @@ def record(
     selected = [scenarios[sid] for sid in ids]  # unknown ids fail before anything is written
     pool = scenarios.load_pool()
     recorded = []
-    for scenario in selected:
-        check_discrete_gains(scenario, rate_hz or scenario.rate_hz)
-        try:
-            run = simulate_scenario(scenario, pool, scenarios, duration_s=duration_s, rate_hz=rate_hz)
-        except (np.linalg.LinAlgError, FloatingPointError) as err:
-            msg = f"scenario {scenario.id}: the simulation diverged ({err})"
-            raise SolverError(msg) from err
-        path = bag_directory(out, scenario.id)
-        samples = write_run(run, path, pool.robot.actuated_joints, storage)
-        size = sum(f.stat().st_size for f in path.iterdir())
-        recorded.append(RecordedBag(scenario.id, path, samples, size))
+    with progress_bar(len(selected), "recording", "bag") as bar:
+        for scenario in selected:
+            check_discrete_gains(scenario, rate_hz or scenario.rate_hz)
+            try:
+                run = simulate_scenario(scenario, pool, scenarios, duration_s=duration_s, rate_hz=rate_hz)
+            except (np.linalg.LinAlgError, FloatingPointError) as err:
+                msg = f"scenario {scenario.id}: the simulation diverged ({err})"
+                raise SolverError(msg) from err
+            path = bag_directory(out, scenario.id)
+            samples = write_run(run, path, pool.robot.actuated_joints, storage)
+            size = sum(f.stat().st_size for f in path.iterdir())
+            recorded.append(RecordedBag(scenario.id, path, samples, size))
+            bar.update(1)
     return recorded
 
 
@@ -119,6 +122,7 @@ def parser(prog: str, default_out: Path) -> argparse.ArgumentParser:
                    "/joint_states + /base_pose and the ground truth (/ground_truth, /ground_truth/joint_states, "
                    "/ground_truth/base_pose)")
     p.add_argument("--seed", type=int, default=0, help="mocap noise seed (with --mocap; default 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it is drawn on stderr, on a terminal only)")
     return p
 
 
@@ -126,6 +130,7 @@ def main(argv: list[str] | None = None, prog: str = "record_all", default_out: P
     """Command line entry point; returns the exit status (2 with a one-line message on bad input, as every
     command of the project)."""
     args = parser(prog, default_out).parse_args(sys.argv[1:] if argv is None else argv)
+    set_quiet(args.quiet)
     if args.mocap:
         from .mocap import REPO_MOCAP_BAGS, main as mocap_main
 
