@@ -11,9 +11,19 @@ The joint speed is the largest least-squares slope of the joint positions over t
 
 which averages position noise over the window instead of amplifying it like a one-sample difference (the
 slope's noise is about σ·√12 / (w·√N) for N samples of noise σ), so a noisy rest (mocap IK output) does not
-trigger. The speed is 0 until the samples span the window. Because the speed estimate lags by up to ``w`` and the paper's
-exponential-decrease tasks (eq. 1) move fastest at t = 0, the segment keeps a pre-roll of
-``speed_window_s + pre_roll_s`` before the trigger: the first moving sample is part of the segment.
+trigger. The speed is 0 until the samples span the window. It is computed for a whole batch of samples at
+once from prefix sums (:meth:`MotionSegmenter.add_many`), so a 1 kHz stream costs a few µs per sample.
+
+Where a motion starts: the speed estimate lags by up to ``w`` and the paper's exponential-decrease tasks
+(eq. 1) move fastest at t = 0, so at the trigger the segmenter looks back ``speed_window_s + pre_roll_s`` and
+cuts the segment at the motion's *onset*: the last sample that is still at the rest configuration (within
+4 σ of the rest's own noise, measured on the samples before it). Rest samples before an exponential motion
+are not part of the motion (they made the recognizer pick wrong sets for motions 1 and 3b).
+
+A motion is only trusted if its start was seen: the buffer must have shown rest (a speed estimate below the
+threshold over a full window) before the trigger. A stream that begins already moving (the recognizer joined
+in the middle of a motion, or after a gap) yields a segment with ``rest_before=False``; what to do with it
+is the caller's decision (the live :mod:`~task_recognition.stream` session refuses it).
 
 Base placements (when the source has them) arrive on their own stream: :meth:`MotionSegmenter.add_base_pose`
 keeps them in a second bounded buffer and each segment gets, per joint sample, the pose of the same stamp
@@ -24,13 +34,14 @@ stale base pose there would be read as motion. When the joint stream runs ahead 
 the last samples of a motion), :meth:`MotionSegmenter.attach_base_poses` completes the segment once the poses
 are in.
 
-Nothing here knows about ROS: the recognizer node feeds stamped samples in and gets :class:`Segment`s out.
+Nothing here knows about ROS: the stream session (or ``analyze``) feeds stamped samples in and gets
+:class:`Segment`s out.
 """
 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -38,7 +49,10 @@ import numpy as np
 from .errors import ConfigError, TrajectoryError
 from .trajectory import JointTrajectory
 
+DIRECT_SPEED_SAMPLES = 4  # batches of at most this many new samples get one direct fit per sample
 BASE_MATCH_TOLERANCE_S = 5e-4  # a base pose belongs to a joint sample if their stamps differ by at most this [s]
+ONSET_NOISE_SIGMAS = 4.0  # a sample has left the rest once a joint is farther than this many σ of the rest noise
+ONSET_FLOOR_RAD = 1e-7  # ... and farther than this (noise-free data) [rad]
 
 
 @dataclass(frozen=True)
@@ -49,7 +63,7 @@ class SegmentationParams:
         speed_threshold: joint speed above which the robot is moving [rad/s].
         settle_time_s: how long the speed must stay below the threshold for a motion to end [s].
         speed_window_s: window of the least-squares speed estimate [s].
-        pre_roll_s: extra samples kept before the trigger (beyond the speed window) [s].
+        pre_roll_s: extra samples looked at before the trigger (beyond the speed window) for the onset [s].
         max_buffer_samples: capacity of the buffer; the oldest samples are dropped beyond it.
         min_motion_samples: motions with fewer samples are discarded (a bump, not a motion).
     """
@@ -83,12 +97,14 @@ class Segment:
     """One segmented motion.
 
     Attributes:
-        trajectory: the samples of the motion, pre-roll and settle margin included.
+        trajectory: the samples of the motion, from its onset (last rest sample) to the settle margin.
         trigger_s: stamp at which the speed crossed the threshold [s].
         end_reason: ``settled`` (speed below threshold for the settle time), ``stream_stopped``
-            (:meth:`MotionSegmenter.close`) or ``buffer`` (snapshot of the buffer, no motion detected).
+            (:meth:`MotionSegmenter.close`, or the caller's own reason passed to it) or ``buffer``
+            (snapshot of the buffer, no motion detected).
         truncated: the buffer overflowed during the motion: its beginning was dropped.
         settled_from_s: stamp from which the speed stayed below the threshold (``settled`` only) [s].
+        rest_before: rest was seen before the trigger (False: the start of the motion was missed).
     """
 
     trajectory: JointTrajectory
@@ -96,6 +112,7 @@ class Segment:
     end_reason: str
     truncated: bool = False
     settled_from_s: float | None = None
+    rest_before: bool = True
 
     @property
     def start_s(self) -> float:
@@ -118,6 +135,7 @@ class Segment:
             "samples": self.n_samples,
             "end_reason": self.end_reason,
             "truncated": self.truncated,
+            "rest_before": self.rest_before,
         }
 
 
@@ -132,12 +150,164 @@ class AddResult:
     rejected: str = ""  # why the sample was not used (non-increasing stamp, wrong size)
 
 
+@dataclass
+class BatchResult:
+    """What one :meth:`MotionSegmenter.add_many` call changed (events in stamp order)."""
+
+    started_s: list[float] = field(default_factory=list)  # trigger stamps of the motions that started
+    segments: list[Segment] = field(default_factory=list)  # motions that ended
+    discarded: list[int] = field(default_factory=list)  # sample counts of motions too short to keep
+    dropped: int = 0  # samples dropped from the buffer (buffer full)
+    rejected: int = 0  # samples not used
+    rejected_reason: str = ""  # why the first of them was not used
+
+
+class _Ring:
+    """Stamps (C,) and rows (C, n) of the newest ≤ C samples, addressed by absolute sample index."""
+
+    def __init__(self, capacity: int, width: int) -> None:
+        self.capacity = capacity
+        self._times = np.empty(min(capacity, 4096))
+        self._rows = np.empty((self._times.size, width))
+        self.total = 0  # samples ever appended = absolute index of the next one
+        self.count = 0
+
+    @property
+    def first(self) -> int:
+        return self.total - self.count
+
+    def _grow(self, needed: int) -> None:
+        size = self._times.size
+        if needed <= size or size >= self.capacity:
+            return
+        new = min(self.capacity, max(needed, 2 * size))
+        order = self._index(self.first, self.total)
+        times, rows = np.empty(new), np.empty((new, self._rows.shape[1]))
+        first = self.first
+        times[np.arange(first, self.total) % new] = self._times[order]
+        rows[np.arange(first, self.total) % new] = self._rows[order]
+        self._times, self._rows = times, rows
+
+    def _index(self, begin: int, end: int) -> np.ndarray:
+        return np.arange(begin, end) % self._times.size
+
+    def append(self, times: np.ndarray, rows: np.ndarray) -> int:
+        """Append (N ≤ capacity) samples; how many of the oldest were dropped."""
+        n = times.size
+        self._grow(self.count + n)
+        where = self._index(self.total, self.total + n)
+        self._times[where] = times
+        self._rows[where] = rows
+        self.total += n
+        kept = min(self.count + n, self._times.size)
+        dropped = self.count + n - kept
+        self.count = kept
+        return dropped
+
+    def times(self, begin: int, end: int | None = None) -> np.ndarray:
+        return self._times[self._index(begin, self.total if end is None else end)]
+
+    def rows(self, begin: int, end: int | None = None) -> np.ndarray:
+        return self._rows[self._index(begin, self.total if end is None else end)]
+
+    def search(self, t: float) -> int:
+        """Absolute index of the oldest buffered sample stamped at or after ``t`` (``total`` if none)."""
+        low, high = self.first, self.total
+        while low < high:
+            mid = (low + high) // 2
+            if self.time_at(mid) < t:
+                low = mid + 1
+            else:
+                high = mid
+        return low
+
+    def time_at(self, index: int) -> float:
+        return float(self._times[index % self._times.size])
+
+    def clear(self) -> None:
+        self.count = 0
+
+
+def window_speeds(times: np.ndarray, positions: np.ndarray, first_new: int,
+                  window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares joint speed (module docstring) at every sample from ``first_new`` on [rad/s], and whether
+    its window was covered (the speed of an uncovered window is 0 but says nothing about rest).
+
+    ``times`` (M,) increasing, ``positions`` (M, n); samples before ``first_new`` are history (at least one
+    window of it, when there is that much). Prefix sums give every window's slope in O(M·n).
+    """
+    starts = np.searchsorted(times, times[first_new:] - window_s - 1e-9, side="left")
+    if times.size - first_new <= DIRECT_SPEED_SAMPLES:  # a few new samples: one direct fit each is cheaper
+        return _direct_speeds(times, positions, first_new, starts, window_s)
+    t = times - times[-1]
+    q = positions - positions[0]
+    zeros = np.zeros(1)
+    c_t = np.concatenate([zeros, np.cumsum(t)])
+    c_tt = np.concatenate([zeros, np.cumsum(t * t)])
+    c_q = np.vstack([np.zeros((1, q.shape[1])), np.cumsum(q, axis=0)])
+    c_tq = np.vstack([np.zeros((1, q.shape[1])), np.cumsum(t[:, None] * q, axis=0)])
+    ends = np.arange(first_new, times.size) + 1  # exclusive prefix index of each window's end
+    n = (ends - starts).astype(float)
+    s_t = c_t[ends] - c_t[starts]
+    s_tt = c_tt[ends] - c_tt[starts]
+    s_q = c_q[ends] - c_q[starts]
+    s_tq = c_tq[ends] - c_tq[starts]
+    denom = s_tt - s_t * s_t / n
+    covered = (n >= 3) & (times[first_new:] - times[starts] >= 0.9 * window_s) & (denom > 0.0)
+    slopes = (s_tq - s_t[:, None] * s_q / n[:, None]) / np.where(covered, denom, 1.0)[:, None]
+    return np.where(covered, np.max(np.abs(slopes), axis=1), 0.0), covered
+
+
+def _direct_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, starts: np.ndarray,
+                   window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`window_speeds` by one least-squares fit per new sample (no prefix sums)."""
+    count = times.size - first_new
+    speeds, covered = np.zeros(count), np.zeros(count, dtype=bool)
+    for k in range(count):
+        end, start = first_new + k + 1, int(starts[k])
+        t = times[start:end]
+        if end - start < 3 or t[-1] - t[0] < 0.9 * window_s:
+            continue
+        dt = t - t.mean()
+        denom = float(dt @ dt)
+        if denom > 0.0:
+            covered[k] = True
+            speeds[k] = float(np.max(np.abs(dt @ positions[start:end]))) / denom
+    return speeds, covered
+
+
+def onset_index(positions: np.ndarray) -> int:
+    """Index of the last rest sample in ``positions`` (M, n): rest at the start, moving at the end.
+
+    The rest is the median of the first third of the samples; its noise σ per joint the scaled MAD of them.
+    The onset is the first sample from which the positions stay farther than ``ONSET_NOISE_SIGMAS`` σ (and
+    ``ONSET_FLOOR_RAD``) from the rest up to the last sample (the trigger); the sample before it is returned.
+    A noise spike during the rest comes back to it, so it is never taken for the onset.
+    """
+    m = positions.shape[0]
+    if m < 2:
+        return 0
+    head = positions[: max(1, m // 3)]
+    rest = np.median(head, axis=0)
+    sigma = 1.4826 * np.median(np.abs(head - rest), axis=0) if head.shape[0] >= 3 else np.zeros_like(rest)
+    departed = np.any(np.abs(positions - rest) > ONSET_NOISE_SIGMAS * sigma + ONSET_FLOOR_RAD, axis=1)
+    run = 0
+    for k in range(m - 1, -1, -1):  # from the trigger back: the sustained departure that reaches the trigger
+        if not departed[k]:
+            break
+        run += 1
+    first_moving = m - run
+    if run == 0 or first_moving == 0:
+        return 0
+    return first_moving - 1
+
+
 class MotionSegmenter:
     """Bounded buffer of stamped joint samples that cuts out motions (see the module docstring).
 
-    Samples enter with :meth:`add`; a completed motion comes back in :attr:`AddResult.segment` and stays
-    available as :attr:`last_segment`. :meth:`snapshot` returns the whole buffer as a trajectory. The
-    buffer keeps at most ``max_buffer_samples`` samples: the oldest are dropped and counted in
+    Samples enter with :meth:`add` or, faster, :meth:`add_many`; a completed motion comes back in the result
+    and stays available as :attr:`last_segment`. :meth:`snapshot` returns the whole buffer as a trajectory.
+    The buffer keeps at most ``max_buffer_samples`` samples: the oldest are dropped and counted in
     :attr:`dropped_samples`; a motion that lost its beginning that way is marked ``truncated``.
     """
 
@@ -149,11 +319,9 @@ class MotionSegmenter:
         self.joint_names = list(joint_names)
         self.params = params
         self.source = source
-        self._times: deque[float] = deque(maxlen=params.max_buffer_samples)
-        self._positions: deque[np.ndarray] = deque(maxlen=params.max_buffer_samples)
+        self._ring = _Ring(params.max_buffer_samples, len(self.joint_names))
         self._base_times: deque[float] = deque(maxlen=params.max_buffer_samples)
         self._base_poses: deque[np.ndarray] = deque(maxlen=params.max_buffer_samples)
-        self._total = 0  # samples ever accepted; absolute index of the next sample
         self.dropped_samples = 0
         self.last_segment: Segment | None = None
         self._motion_start: int | None = None  # absolute index of the first sample of the current motion
@@ -161,6 +329,8 @@ class MotionSegmenter:
         self._below_since: float | None = None  # stamp since which the speed is below the threshold
         self._segment_floor = 0  # absolute index before which a new motion may not start (end of last one)
         self._truncated = False
+        self._rest_seen = False  # a covered-window speed below the threshold since the buffer (re)started
+        self._rest_before = False  # ... before the trigger of the current motion
         self.speed = 0.0  # last speed estimate [rad/s]
 
     @property
@@ -169,34 +339,12 @@ class MotionSegmenter:
 
     @property
     def n_buffered(self) -> int:
-        return len(self._times)
+        return self._ring.count
 
     @property
     def last_stamp_s(self) -> float | None:
         """Stamp of the newest buffered sample [s] (None when empty)."""
-        return self._times[-1] if self._times else None
-
-    def _first_index(self) -> int:
-        """Absolute index of the oldest buffered sample."""
-        return self._total - len(self._times)
-
-    def _speed(self) -> float:
-        """Least-squares joint speed over the last ``speed_window_s`` at the newest sample [rad/s]."""
-        t_now = self._times[-1]
-        k = len(self._times) - 1
-        while k > 0 and t_now - self._times[k - 1] <= self.params.speed_window_s + 1e-9:
-            k -= 1
-        n = len(self._times) - k
-        if n < 3 or t_now - self._times[k] < 0.9 * self.params.speed_window_s:
-            return 0.0  # the window is not covered yet (stream start): a slope over 2 noisy samples is noise
-        times = np.fromiter((self._times[i] for i in range(k, len(self._times))), dtype=float, count=n)  # (N,)
-        q = np.array([self._positions[i] for i in range(k, len(self._positions))])  # (N, n_joints)
-        dt = times - times.mean()
-        denom = float(dt @ dt)
-        if denom <= 0.0:
-            return 0.0
-        slopes = dt @ (q - q.mean(axis=0)) / denom  # (n_joints,) [rad/s]
-        return float(np.max(np.abs(slopes)))
+        return self._ring.time_at(self._ring.total - 1) if self._ring.count else None
 
     def add_base_pose(self, t_s: float, pose: np.ndarray) -> None:
         """Store the base placement ``[x, y, z, qx, qy, qz, qw]`` stamped ``t_s`` [s] (any order w.r.t. joints)."""
@@ -210,74 +358,115 @@ class MotionSegmenter:
 
     def add(self, t_s: float, positions: np.ndarray) -> AddResult:
         """Append one joint sample (stamp [s], joint positions (n,) in ``joint_names`` order)."""
-        out = AddResult()
         positions = np.asarray(positions, dtype=float).reshape(-1)
         if positions.size != len(self.joint_names):
-            out.rejected = f"{positions.size} positions, expected {len(self.joint_names)}"
+            return AddResult(rejected=f"{positions.size} positions, expected {len(self.joint_names)}")
+        batch = self.add_many(np.array([t_s], dtype=float), positions[None, :])
+        return AddResult(started=bool(batch.started_s), segment=batch.segments[0] if batch.segments else None,
+                         discarded=batch.discarded[0] if batch.discarded else 0, dropped=batch.dropped,
+                         rejected=batch.rejected_reason)
+
+    def add_many(self, times_s: np.ndarray, positions: np.ndarray) -> BatchResult:
+        """Append samples (stamps (N,) [s], positions (N, n) in ``joint_names`` order), in stamp order.
+
+        Samples with a non-finite value, or a stamp not after every earlier one, are skipped and counted.
+        """
+        out = BatchResult()
+        times_s = np.asarray(times_s, dtype=float).reshape(-1)
+        positions = np.asarray(positions, dtype=float)
+        if positions.shape != (times_s.size, len(self.joint_names)):
+            out.rejected, out.rejected_reason = times_s.size, \
+                f"positions of shape {positions.shape}, expected ({times_s.size}, {len(self.joint_names)})"
             return out
-        if not np.all(np.isfinite(positions)) or not np.isfinite(t_s):
-            out.rejected = "non-finite stamp or position"
-            return out
-        if self._times and t_s <= self._times[-1]:
-            out.rejected = f"stamp {t_s:.6f} s is not after the previous one ({self._times[-1]:.6f} s)"
-            return out
-        if len(self._times) == self._times.maxlen:
-            out.dropped = 1
-            self.dropped_samples += 1
-            if self._motion_start is not None and self._motion_start <= self._first_index():
-                self._truncated = True
-        self._times.append(float(t_s))
-        self._positions.append(positions.copy())
-        self._total += 1
-        self.speed = self._speed()
-        threshold = self.params.speed_threshold
-        if self._motion_start is None:
-            if self.speed > threshold:
-                out.started = True
-                self._start_motion(t_s)
-            return out
-        if self.speed > threshold:
-            self._below_since = None
-        elif self._below_since is None:
-            self._below_since = t_s
-        elif t_s - self._below_since >= self.params.settle_time_s:
-            self._finish(out, "settled")
+        keep = self._usable(times_s, positions, out)
+        times_s, positions = times_s[keep], positions[keep]
+        chunk = max(1, self._ring.capacity // 2)  # a chunk never overwrites the history its speeds need
+        for begin in range(0, times_s.size, chunk):
+            self._add_chunk(times_s[begin:begin + chunk], positions[begin:begin + chunk], out)
         return out
 
-    def _start_motion(self, t_s: float) -> None:
+    def _usable(self, times_s: np.ndarray, positions: np.ndarray, out: BatchResult) -> np.ndarray:
+        finite = np.isfinite(times_s) & np.all(np.isfinite(positions), axis=1)
+        last = self.last_stamp_s if self._ring.count else -np.inf
+        previous = np.maximum.accumulate(np.concatenate([[last], np.where(finite, times_s, -np.inf)]))[:-1]
+        keep = finite & (times_s > previous)
+        if not keep.all():
+            k = int(np.argmin(keep))
+            out.rejected = int(np.count_nonzero(~keep))
+            out.rejected_reason = "non-finite stamp or position" if not finite[k] else \
+                f"stamp {times_s[k]:.6f} s is not after the previous one ({previous[k]:.6f} s)"
+        return keep
+
+    def _add_chunk(self, times_s: np.ndarray, positions: np.ndarray, out: BatchResult) -> None:
+        if times_s.size == 0:
+            return
+        ring = self._ring
+        first_new = ring.total
+        history_from = ring.search(times_s[0] - self.params.speed_window_s - 1e-9)  # one window of history
+        dropped = ring.append(times_s, positions)
+        history_from = max(history_from, ring.first)
+        out.dropped += dropped
+        self.dropped_samples += dropped
+        if self._motion_start is not None and dropped and self._motion_start < ring.first:
+            self._truncated = True
+        span_t, span_q = ring.times(history_from), ring.rows(history_from)
+        speeds, covered = window_speeds(span_t, span_q, first_new - history_from, self.params.speed_window_s)
+        threshold, settle = self.params.speed_threshold, self.params.settle_time_s
+        for k, (t, speed, full) in enumerate(zip(times_s.tolist(), speeds.tolist(), covered.tolist())):
+            index = first_new + k
+            if self._motion_start is None:
+                if speed > threshold:
+                    self._start_motion(index, t)
+                    out.started_s.append(t)
+                elif full:
+                    self._rest_seen = True
+                continue
+            if speed > threshold:
+                self._below_since = None
+            elif self._below_since is None:
+                self._below_since = t
+            elif t - self._below_since >= settle - 1e-9:
+                self._finish(out, "settled", end=index + 1)
+        self.speed = float(speeds[-1])
+
+    def _start_motion(self, index: int, t_s: float) -> None:
+        ring = self._ring
         reach = self.params.speed_window_s + self.params.pre_roll_s
-        start = self._total - 1
-        first = max(self._first_index(), self._segment_floor)
-        while start - 1 >= first and t_s - self._times[start - 1 - self._first_index()] <= reach + 1e-9:
-            start -= 1
+        first = max(ring.first, self._segment_floor)
+        times = ring.times(first, index + 1)
+        start = first + int(np.searchsorted(times, t_s - reach - 1e-9, side="left"))
+        self._rest_before = self._rest_seen
+        if self._rest_before:
+            start += onset_index(ring.rows(start, index + 1))
         self._motion_start = start
         self._trigger_s = t_s
         self._below_since = None
         self._truncated = False
 
-    def _finish(self, out: AddResult, reason: str) -> None:
+    def _finish(self, out: BatchResult, reason: str, end: int | None = None) -> None:
         if self._motion_start is None:
             return
-        start = max(self._motion_start, self._first_index())
-        n = self._total - start
+        ring = self._ring
+        end = ring.total if end is None else end
+        start = max(self._motion_start, ring.first)
+        n = end - start
         settled_from = self._below_since if reason == "settled" else None
         self._motion_start = None
         self._below_since = None
-        self._segment_floor = self._total
+        self._segment_floor = end
         if n < self.params.min_motion_samples:
-            out.discarded = n
+            out.discarded.append(n)
             return
-        segment = Segment(self._slice(start - self._first_index()), self._trigger_s, reason,
-                          self._truncated, settled_from)
+        segment = Segment(self._slice(start, end), self._trigger_s, reason, self._truncated, settled_from,
+                          self._rest_before)
         self.last_segment = segment
-        out.segment = segment
+        out.segments.append(segment)
 
-    def _slice(self, begin: int) -> JointTrajectory:
-        """Buffered samples from buffer position ``begin`` on, as a trajectory."""
-        times = np.fromiter((self._times[k] for k in range(begin, len(self._times))), dtype=float)
-        positions = np.array([self._positions[k] for k in range(begin, len(self._positions))])
-        return JointTrajectory(times, list(self.joint_names), positions, self._matching_base_poses(times),
-                               self.source)
+    def _slice(self, begin: int, end: int | None = None) -> JointTrajectory:
+        """Buffered samples of absolute indices ``begin:end``, as a trajectory."""
+        times = self._ring.times(begin, end)
+        return JointTrajectory(times, list(self.joint_names), self._ring.rows(begin, end),
+                               self._matching_base_poses(times), self.source)
 
     def _matching_base_poses(self, times: np.ndarray) -> np.ndarray | None:
         """Base poses (T, 7) stamped like ``times`` (nearest within the tolerance), or None if one is missing."""
@@ -309,28 +498,36 @@ class MotionSegmenter:
         """Whether base poses are buffered (the source publishes them)."""
         return bool(self._base_times)
 
-    def close(self) -> AddResult:
-        """End the current motion now (the stream stopped); its segment is returned as by :meth:`add`."""
-        out = AddResult()
+    @property
+    def newest_base_stamp_s(self) -> float | None:
+        """Stamp of the newest buffered base pose [s] (None when there is none)."""
+        return self._base_times[-1] if self._base_times else None
+
+    def close(self, reason: str = "stream_stopped") -> AddResult:
+        """End the current motion now (the stream stopped, or ``reason``); its segment is returned as by :meth:`add`."""
+        batch = BatchResult()
         if self._motion_start is not None:
-            self._finish(out, "stream_stopped")
-        return out
+            self._finish(batch, reason)
+        return AddResult(segment=batch.segments[0] if batch.segments else None,
+                         discarded=batch.discarded[0] if batch.discarded else 0)
 
     def snapshot(self) -> Segment | None:
         """The whole buffer as a segment (``end_reason='buffer'``), or None if it holds under 3 samples."""
-        if len(self._times) < 3:
+        ring = self._ring
+        if ring.count < 3:
             return None
         truncated = self.dropped_samples > 0
-        return Segment(self._slice(0), self._trigger_s if self.in_motion else float(self._times[0]), "buffer", truncated)
+        trigger = self._trigger_s if self.in_motion else ring.time_at(ring.first)
+        return Segment(self._slice(ring.first), trigger, "buffer", truncated, rest_before=self._rest_seen)
 
     def reset(self) -> None:
         """Forget every buffered joint sample and the current motion (e.g. the stream restarted).
 
         Base poses are kept: they are matched by stamp, and their buffer restarts by itself when their stamps
         go back (the poses of the new run may already have arrived)."""
-        self._times.clear()
-        self._positions.clear()
+        self._ring.clear()
         self._motion_start = None
         self._below_since = None
-        self._segment_floor = self._total
+        self._segment_floor = self._ring.total
+        self._rest_seen = False
         self.speed = 0.0
