@@ -3,11 +3,12 @@
   ros__parameters:
     source: scenario                # scenario: simulate `scenario` and stream its mocap; joint_states: follow joint_states (+ base_pose)
     scenario: "2a"                  # scenario id of scenarios_file (source: scenario)
-    scenarios_file: ""              # "" = the shared config/scenarios.yaml; relative = in the config directory
+    scenarios_file: ""              # "" = the shared config/scenarios.yaml; relative = from the current dir, else the config dir
     mocap_config: ""                # "" = the shared config/mocap.yaml (bodies, simulated unknown frames, noise defaults)
     bodies: []                      # body order of mocap/bodies; [] = the `bodies` list of mocap_config
     duration_s: 0.0                 # [s] motion duration (source: scenario); 0 = the scenario's own
     rate_hz: 200.0                  # [Hz] mocap frame rate (source: scenario)
+    lead_in_s: 0.5                  # [s] the robot stands still before the motion (source: scenario)
     position_std_m: -1.0            # [m] σ_p per axis; < 0 = mocap_config's noise.position_std_m
     orientation_std_deg: -1.0       # [deg] σ_o per axis; < 0 = mocap_config's noise.orientation_std_deg
     occlusion_probability: -1.0     # per body per frame; < 0 = mocap_config's noise.occlusion_probability

@@ -10,8 +10,11 @@
     settle_time_s: 0.5             # [s] ... and ends after this long below it
     speed_window_s: 0.1            # [s] window of the joint-speed estimate
     pre_roll_s: 0.05               # [s] kept before the trigger (the paper's motions are fastest at t = 0)
-    stream_timeout_s: 0.5          # [s] a motion ends when joint_states stop for this long
+    stream_timeout_s: 0.5          # [s] a motion ends after this long without samples (stamps / idle)
+    reorder_window_s: 0.01         # [s] late samples within this (stamps) are put back in order
+    merge_tolerance_s: 0.0005      # [s] JointState parts this close in stamp are one sample (split publishers)
+    queue_depth: 5000              # joint_states messages kept by the middleware while busy (5 s at 1 kHz)
     max_buffer_samples: 20000      # 100 s at 200 Hz
-    min_motion_samples: 20
+    min_motion_samples: 20         # shorter motions are refused (one line + /diagnostics WARN)
     auto_analyze: true
     use_base_pose: true            # match base_pose to joint_states by stamp (else: from the support foot)

@@ -62,7 +62,7 @@ def test_mocap_sim_to_mocap_ik_joint_states_match_ground_truth(tmp_path: Path, r
         sim = subprocess.run(
             [sys.executable, "-m", "sot_sim.nodes.mocap_sim_node", "--ros-args", "-p", f"scenario:={SCENARIO}",
              "-p", f"duration_s:={DURATION_S}", "-p", f"rate_hz:={RATE_HZ}", "-p", "seed:=5",
-             "-p", "linger_s:=0.5", "-p", "subscriber_timeout_s:=15.0"],
+             "-p", "linger_s:=0.5", "-p", "subscriber_timeout_s:=15.0", "-p", "lead_in_s:=0.0"],
             env=ros_env, capture_output=True, text=True, timeout=40)
         out, _ = listener.communicate(timeout=30)
     finally:
@@ -148,7 +148,8 @@ def test_mocap_sim_follows_a_live_robot_and_mocap_ik_recovers_it(tmp_path: Path,
         robot_node = subprocess.run(
             [sys.executable, "-m", "sot_sim.nodes.sot_sim_node", "--ros-args", "-p", f"scenario:={SCENARIO}",
              "-p", f"duration_s:={DURATION_S}", "-p", f"rate_hz:={RATE_HZ}", "-p", "real_time:=true",
-             "-p", "min_subscribers:=2", "-p", "subscriber_timeout_s:=15.0", "-p", "linger_s:=0.5", *remap],
+             "-p", "min_subscribers:=2", "-p", "subscriber_timeout_s:=15.0", "-p", "linger_s:=0.5",
+             "-p", "lead_in_s:=0.0", *remap],
             env=ros_env, capture_output=True, text=True, timeout=40)
         out, _ = listener.communicate(timeout=30)
     finally:

@@ -14,7 +14,7 @@ from ros_testing import listener, nodes, start_node
 from task_recognition.config import load_yaml
 from task_recognition.nodes import recognizer, replay
 from task_recognition.config import REPO_CONFIG_DIR
-from task_recognition.nodes.common import load_defaults
+from task_recognition.nodes.parameters import load_defaults
 
 RECOGNIZER = "task_recognition.nodes.recognizer"
 SIM = "sot_sim.nodes.sot_sim_node"
@@ -117,7 +117,7 @@ def test_namespace_and_remapping_move_every_topic_of_the_recognizer(ros_env: dic
     inputs remapped to /robot1/... publishes on /other/detected_tasks: both find the motion's task set."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from task_recognition.nodes.common import LATCHED_QOS
+    from task_recognition.nodes.qos import LATCHED_QOS
 
     in_namespace = start_node(RECOGNIZER, ros_env, tmp_path / "ns.log", ros_args=["-r", "__ns:=/robot1"])
     remapped = start_node(RECOGNIZER, ros_env, tmp_path / "remap.log",

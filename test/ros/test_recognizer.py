@@ -14,7 +14,7 @@ FAST_SIM = ["-p", "real_time:=false", "-p", "linger_s:=3.0"]  # publish the 3 s 
 
 
 def _qos():
-    from task_recognition.nodes.common import LATCHED_QOS
+    from task_recognition.nodes.qos import LATCHED_QOS
 
     return LATCHED_QOS
 

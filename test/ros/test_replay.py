@@ -23,7 +23,7 @@ T0_NS = 1_700_000_000_000_000_000
 
 
 def _stream_qos():
-    from task_recognition.nodes.common import LATCHED_QOS, STREAM_QOS
+    from task_recognition.nodes.qos import LATCHED_QOS, STREAM_QOS
 
     return STREAM_QOS, LATCHED_QOS
 
@@ -120,16 +120,25 @@ def test_missing_bag_and_bad_options_are_one_line_errors(ros_env: dict, tmp_path
 
 def test_replay_of_the_paper_bag_2b_into_a_running_recognizer_yields_the_2b_task_set(
         ros_env: dict, tmp_path: Path) -> None:
-    """`replay bags/paper/motion_2b` (at rate 2) with a recognizer running: /recognizer/detected_tasks holds
-    the ground truth's task set of the bag."""
+    """`replay` of motion 2b (at rate 2) with a recognizer running: /recognizer/detected_tasks holds the ground
+    truth's task set of the bag. (The paper bag starts moving at its first sample, and the recognizer refuses a
+    motion whose start it did not see: the bag is rewritten here with the robot standing 0.5 s first.)"""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from task_recognition.bag import read_ground_truth
+    from sot_sim.standing import stand_before
+    from task_recognition.bag import BagWriter, read_ground_truth, read_trajectory
 
-    bag = REPO_ROOT / "bags" / "paper" / "motion_2b"
-    if not (bag / "metadata.yaml").is_file():
-        pytest.fail(f"{bag} missing: run `make bags`")
-    truth = sorted(task["name"] for task in read_ground_truth(bag)["tasks"])
+    paper = REPO_ROOT / "bags" / "paper" / "motion_2b"
+    if not (paper / "metadata.yaml").is_file():
+        pytest.fail(f"{paper} missing: run `make bags`")
+    ground_truth = read_ground_truth(paper)
+    truth = sorted(task["name"] for task in ground_truth["tasks"])
+    recorded = read_trajectory(paper)
+    standing, _ = stand_before(recorded, np.zeros_like(recorded.positions), 0.5)
+    bag = tmp_path / "motion_2b"
+    with BagWriter(bag) as writer:
+        writer.write_ground_truth(T0_NS, ground_truth)
+        writer.write_trajectory(standing, T0_NS + 500_000_000)
     _, latched = _stream_qos()
     with listener(ros_env) as ros, nodes(start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log")):
         ros.subscribe(DiagnosticArray, "/recognizer/detected_tasks", latched)

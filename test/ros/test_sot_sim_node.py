@@ -69,7 +69,7 @@ def test_every_sample_and_the_late_latched_ground_truth_arrive(tmp_path: Path, r
             [sys.executable, "-m", "sot_sim.nodes.sot_sim_node", "--ros-args",
              "-p", "scenario:=2a", "-p", f"duration_s:={DURATION_S}", "-p", f"rate_hz:={RATE_HZ}",
              "-p", f"real_time:={'true' if real_time else 'false'}", "-p", "linger_s:=2.0",
-             "-p", "subscriber_timeout_s:=20.0"],
+             "-p", "subscriber_timeout_s:=20.0", "-p", "lead_in_s:=0.0"],
             env=ros_env, capture_output=True, text=True, timeout=60)
         out, err = listener.communicate(timeout=30)
     finally:

@@ -91,6 +91,9 @@ def config_file(name: str, package: str = "task_recognition") -> Path:
 
 
 def resolve_config_path(value: str, package: str = "task_recognition") -> Path:
-    """A user-given config file: absolute or ``~`` paths as they are, relative ones in the config directory."""
+    """A user-given config file: absolute or ``~`` paths as they are; a relative one from the current directory
+    if it is there, else in the config directory."""
     path = Path(value).expanduser()
-    return path if path.is_absolute() else config_file(value, package)
+    if path.is_absolute() or path.is_file():
+        return path.resolve()
+    return config_file(value, package)

@@ -49,6 +49,8 @@ import numpy as np
 from .errors import ConfigError, TrajectoryError
 from .trajectory import JointTrajectory
 
+NOISE_FLOOR_SIGMAS = 5.0  # a joint's speed counts only this many standard deviations above its noise
+NOISE_MEMORY_SAMPLES = 400  # the position noise is a running mean over about this many samples
 DIRECT_SPEED_SAMPLES = 4  # batches of at most this many new samples get one direct fit per sample
 BASE_MATCH_TOLERANCE_S = 5e-4  # a base pose belongs to a joint sample if their stamps differ by at most this [s]
 ONSET_NOISE_SIGMAS = 4.0  # a sample has left the rest once a joint is farther than this many σ of the rest noise
@@ -228,17 +230,19 @@ class _Ring:
         self.count = 0
 
 
-def window_speeds(times: np.ndarray, positions: np.ndarray, first_new: int,
-                  window_s: float) -> tuple[np.ndarray, np.ndarray]:
+def window_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, window_s: float,
+                  noise: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares joint speed (module docstring) at every sample from ``first_new`` on [rad/s], and whether
     its window was covered (the speed of an uncovered window is 0 but says nothing about rest).
 
     ``times`` (M,) increasing, ``positions`` (M, n); samples before ``first_new`` are history (at least one
-    window of it, when there is that much). Prefix sums give every window's slope in O(M·n).
+    window of it, when there is that much). Prefix sums give every window's slope in O(M·n). With ``noise``
+    (σ_j (n,) of each joint's position noise [rad]), a joint's slope counts only above its noise floor
+    ``NOISE_FLOOR_SIGMAS · σ_j / sqrt(Σ (t_k - t̄)²)`` (the slope's own standard deviation times that).
     """
     starts = np.searchsorted(times, times[first_new:] - window_s - 1e-9, side="left")
     if times.size - first_new <= DIRECT_SPEED_SAMPLES:  # a few new samples: one direct fit each is cheaper
-        return _direct_speeds(times, positions, first_new, starts, window_s)
+        return _direct_speeds(times, positions, first_new, starts, window_s, noise)
     t = times - times[-1]
     q = positions - positions[0]
     zeros = np.zeros(1)
@@ -254,12 +258,15 @@ def window_speeds(times: np.ndarray, positions: np.ndarray, first_new: int,
     s_tq = c_tq[ends] - c_tq[starts]
     denom = s_tt - s_t * s_t / n
     covered = (n >= 3) & (times[first_new:] - times[starts] >= 0.9 * window_s) & (denom > 0.0)
-    slopes = (s_tq - s_t[:, None] * s_q / n[:, None]) / np.where(covered, denom, 1.0)[:, None]
-    return np.where(covered, np.max(np.abs(slopes), axis=1), 0.0), covered
+    denom = np.where(covered, denom, 1.0)
+    slopes = np.abs(s_tq - s_t[:, None] * s_q / n[:, None]) / denom[:, None]
+    if noise is not None:
+        slopes = np.where(slopes > NOISE_FLOOR_SIGMAS * noise / np.sqrt(denom)[:, None], slopes, 0.0)
+    return np.where(covered, np.max(slopes, axis=1), 0.0), covered
 
 
 def _direct_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, starts: np.ndarray,
-                   window_s: float) -> tuple[np.ndarray, np.ndarray]:
+                   window_s: float, noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`window_speeds` by one least-squares fit per new sample (no prefix sums)."""
     count = times.size - first_new
     speeds, covered = np.zeros(count), np.zeros(count, dtype=bool)
@@ -272,7 +279,10 @@ def _direct_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, sta
         denom = float(dt @ dt)
         if denom > 0.0:
             covered[k] = True
-            speeds[k] = float(np.max(np.abs(dt @ positions[start:end]))) / denom
+            slopes = np.abs(dt @ positions[start:end]) / denom
+            if noise is not None:
+                slopes = np.where(slopes > NOISE_FLOOR_SIGMAS * noise / np.sqrt(denom), slopes, 0.0)
+            speeds[k] = float(np.max(slopes))
     return speeds, covered
 
 
@@ -332,6 +342,14 @@ class MotionSegmenter:
         self._rest_seen = False  # a covered-window speed below the threshold since the buffer (re)started
         self._rest_before = False  # ... before the trigger of the current motion
         self.speed = 0.0  # last speed estimate [rad/s]
+        self._abs_d2 = np.zeros(len(self.joint_names))  # running mean |Δ²q| per joint [rad]
+        self._d2_count = 0
+
+    @property
+    def noise_rad(self) -> np.ndarray:
+        """Estimated position noise σ per joint [rad], from second differences (a smooth motion adds ≈ q̈·dt²,
+        far below any sensor noise at the rates streams have): E|Δ²q| = σ·sqrt(6)·sqrt(2/π) for white noise."""
+        return self._abs_d2 / (np.sqrt(6.0) * np.sqrt(2.0 / np.pi))
 
     @property
     def in_motion(self) -> bool:
@@ -410,7 +428,9 @@ class MotionSegmenter:
         if self._motion_start is not None and dropped and self._motion_start < ring.first:
             self._truncated = True
         span_t, span_q = ring.times(history_from), ring.rows(history_from)
-        speeds, covered = window_speeds(span_t, span_q, first_new - history_from, self.params.speed_window_s)
+        self._update_noise(span_q, first_new - history_from)
+        speeds, covered = window_speeds(span_t, span_q, first_new - history_from, self.params.speed_window_s,
+                                        self.noise_rad)
         threshold, settle = self.params.speed_threshold, self.params.settle_time_s
         for k, (t, speed, full) in enumerate(zip(times_s.tolist(), speeds.tolist(), covered.tolist())):
             index = first_new + k
@@ -428,6 +448,17 @@ class MotionSegmenter:
             elif t - self._below_since >= settle - 1e-9:
                 self._finish(out, "settled", end=index + 1)
         self.speed = float(speeds[-1])
+
+    def _update_noise(self, span_q: np.ndarray, first_new: int) -> None:
+        """Running mean of |Δ²q| over the new samples (those with two samples before them)."""
+        first = max(first_new, 2)
+        if span_q.shape[0] <= first:
+            return
+        d2 = np.abs(span_q[first:] - 2.0 * span_q[first - 1:-1] + span_q[first - 2:-2])  # (m, n)
+        m = d2.shape[0]
+        self._d2_count += m
+        weight = min(1.0, m / min(self._d2_count, NOISE_MEMORY_SAMPLES))
+        self._abs_d2 += weight * (d2.mean(axis=0) - self._abs_d2)
 
     def _start_motion(self, index: int, t_s: float) -> None:
         ring = self._ring

@@ -53,6 +53,7 @@ GAP_FACTOR = 1.5  # a step longer than this many periods is a gap
 MIN_STEPS_FOR_GAPS = 8  # gaps are counted once the period is known from this many steps
 SHRINK_AFTER = 50  # this many consecutive samples lacking the same joints: the joint set shrinks to what is left
 FEED_SPAN_S = 0.01  # samples go to the segmenter in batches spanning about this long (stamps)
+RECENT_STAMPS = 4096  # exact stamps kept to stamp results with their motion's last sample
 LOSS_HISTORY = 10_000  # loss events remembered to attribute them to motions
 
 
@@ -130,6 +131,7 @@ class MotionReady:
 
     segment: Segment
     warnings: list[str] = field(default_factory=list)
+    end_ns: int | None = None  # exact stamp of the motion's last sample [ns]
 
 
 @dataclass
@@ -195,6 +197,7 @@ class StreamSession:
         self._released_ns: int | None = None  # last stamp handed on
         self._restart_candidate: tuple[int, tuple[str, ...], np.ndarray] | None = None
         self._feed_t: list[float] = []
+        self._recent_ns: deque[int] = deque(maxlen=RECENT_STAMPS)  # exact stamps of the last samples
         self._feed_q: list[np.ndarray] = []
         self._steps: deque[int] = deque(maxlen=PERIOD_HISTORY)
         self._period_ns: int | None = None
@@ -438,6 +441,7 @@ class StreamSession:
                 self._period_ns = None
             else:
                 self._count_gap(previous, step)
+        self._recent_ns.append(stamp_ns)
         self._feed_t.append(stamp_ns * 1e-9)
         self._feed_q.append(values)
         self.stats.samples += 1
@@ -609,6 +613,8 @@ class StreamSession:
                 self._deliver(MotionReady(entry.segment, entry.warnings))
 
     def _deliver(self, motion: MotionReady) -> None:
+        end_s = motion.segment.end_s
+        motion.end_ns = next((ns for ns in reversed(self._recent_ns) if ns * 1e-9 == end_s), None)
         if self.use_base_pose and motion.segment.trajectory.base_poses is None and \
                 not any("base_pose" in w for w in motion.warnings):
             motion.warnings.append("no base_pose for the motion: the base is reconstructed from the support foot")
@@ -632,3 +638,50 @@ def _names(names: Sequence[str], shown: int = 3) -> str:
     """``a, b, c (+2 more)``."""
     head = ", ".join(names[:shown])
     return head + (f" (+{len(names) - shown} more)" if len(names) > shown else "")
+
+
+class StampPairs:
+    """Pairs each joint sample with the base pose of the same stamp (within ``tolerance_s``), in stamp order.
+
+    For a node that needs one configuration per joint sample (e.g. a simulated mocap following a robot): a
+    joint sample waits for its base pose (the base stream may lag), up to ``wait_s`` of arrival time or until a
+    newer base pose shows that its own is missing; it then comes out without one (None). Never another
+    stamp's pose: a still-moving base would be read as motion.
+    """
+
+    def __init__(self, tolerance_s: float = 5e-4, wait_s: float = 0.2, capacity: int = 1000) -> None:
+        self.tolerance_ns = int(tolerance_s * NS)
+        self.wait_s = wait_s
+        self._joints: deque[tuple[int, object, float]] = deque(maxlen=capacity)  # (stamp, item, arrival)
+        self._bases: deque[tuple[int, np.ndarray]] = deque(maxlen=capacity)
+        self.unmatched = 0  # joint samples that came out without a base pose
+
+    def joint(self, stamp_ns: int, item: object, now_s: float) -> list[tuple[object, np.ndarray | None]]:
+        self._joints.append((int(stamp_ns), item, now_s))
+        return self.poll(now_s)
+
+    def base(self, stamp_ns: int, pose: Sequence[float], now_s: float) -> list[tuple[object, np.ndarray | None]]:
+        self._bases.append((int(stamp_ns), np.asarray(pose, dtype=float).reshape(7)))
+        return self.poll(now_s)
+
+    def poll(self, now_s: float) -> list[tuple[object, np.ndarray | None]]:
+        """The joint samples that are ready, with their base pose or None."""
+        out: list[tuple[object, np.ndarray | None]] = []
+        while self._joints:
+            stamp, item, arrival = self._joints[0]
+            pose = self._pose(stamp)
+            newer = bool(self._bases) and self._bases[-1][0] > stamp + self.tolerance_ns
+            if pose is None and not newer and now_s - arrival < self.wait_s:
+                break
+            self._joints.popleft()
+            self.unmatched += pose is None
+            out.append((item, pose))
+        return out
+
+    def _pose(self, stamp_ns: int) -> np.ndarray | None:
+        for base_stamp, pose in reversed(self._bases):
+            if abs(base_stamp - stamp_ns) <= self.tolerance_ns:
+                return pose
+            if base_stamp < stamp_ns - self.tolerance_ns:
+                return None
+        return None

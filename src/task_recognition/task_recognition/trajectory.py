@@ -100,7 +100,7 @@ def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_fr
     explain the motion of another robot), naming the missing joints. Without base poses on a free-flyer model, the base is placed so
     that ``support_frame_id`` stays where it is in the reference configuration.
     """
-    trajectory.validate()
+    trajectory.validate(min_samples=1)  # one sample has a configuration too (a live follower)
     index = {name: k for k, name in enumerate(trajectory.joint_names)}
     present = [name for name in robot.actuated_joints if name in index]
     if not present:

@@ -3,9 +3,10 @@
 ``source: scenario`` simulates a stack-of-tasks scenario (as ``sot_sim`` does) and streams, at ``rate_hz``, the
 placements of the tracked bodies as the mocap reports them (``^{W_C}R̂_{M_i}``, see :mod:`sot_sim.mocap`):
 ``geometry_msgs/PoseArray`` in the body order of ``bodies``, header frame ``mocap``, NaN poses for occluded
-bodies. Frame k is stamped ``t_start + times_s[k]`` exactly. ``source: joint_states`` follows a live robot
-instead: one frame per ``joint_states`` message (with the latest ``base_pose``; without one, the left sole is
-kept at its reference placement), stamped like the message.
+bodies. The robot first stands still for ``lead_in_s``; frame k is stamped ``t_start + times_s[k]`` exactly.
+``source: joint_states`` follows a live robot instead: one frame per ``joint_states`` message, configured with
+the ``base_pose`` of the same stamp (waited for when it lags; without one, the left sole is kept at its
+reference placement), stamped like the message.
 
 End to end (``sot_sim → mocap_sim → mocap_ik → recognizer``), the robot's own topics are remapped out of the way so
 that ``joint_states`` carries the IK output the recognizer listens to::
@@ -20,16 +21,27 @@ from __future__ import annotations
 
 import copy
 import sys
+import time
 
 import numpy as np
-import pinocchio as pin
+from geometry_msgs.msg import PoseArray, PoseStamped
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
 
-from task_recognition.nodes.common import (STREAM_QOS, ParamSpec, declare_parameters, help_text, joint_state_sample,
-                                           pose_array_msg, pose_to_xyzquat, resolve_config_path, run_node)
-from task_recognition.trajectory import support_base_placement
+from task_recognition.config import resolve_config_path
+from task_recognition.errors import TaskRecognitionError
+from task_recognition.messages import pose_to_xyzquat, stamp_to_ns
+from task_recognition.nodes.conversions import pose_array_msg
+from task_recognition.nodes.parameters import ParamSpec, declare_parameters, help_text
+from task_recognition.nodes.qos import STREAM_QOS, stream_qos
+from task_recognition.nodes.runner import SubscriberGate, run_node
+from task_recognition.stream import StampPairs
+from task_recognition.trajectory import JointTrajectory, to_configurations
 
 from sot_sim.mocap import MOCAP_FRAME, MocapNoise, MocapSimulator, load_mocap_setup
 from sot_sim.scenarios import load_scenarios, simulate_scenario
+from sot_sim.standing import hold_first
 
 NODE_NAME = "mocap_sim"
 SUMMARY = ("Simulated motion capture: publishes the tracked bodies' placements (geometry_msgs/PoseArray) on "
@@ -46,6 +58,8 @@ PARAMETERS = (
     ParamSpec("bodies", list, "body order of mocap/bodies (link names); empty = the list of mocap_config", read_only=True),
     ParamSpec("duration_s", float, "motion duration [s]; 0 = the scenario's own", low=0.0, high=600.0, read_only=True),
     ParamSpec("rate_hz", float, "mocap frame rate [Hz] (source: scenario)", low=1.0, high=2000.0, read_only=True),
+    ParamSpec("lead_in_s", float, "the robot stands still this long before the motion [s] (source: scenario)",
+              low=0.0, high=60.0, read_only=True),
     ParamSpec("position_std_m", float, "position noise σ_p per axis [m]; < 0 = mocap_config's", low=-1.0, high=1.0,
               read_only=True),
     ParamSpec("orientation_std_deg", float, "orientation noise σ_o per axis [deg]; < 0 = mocap_config's", low=-1.0,
@@ -77,136 +91,105 @@ def noise_from_parameters(default: MocapNoise, p: dict) -> MocapNoise:
     return noise
 
 
-def _make_node_class():
-    from geometry_msgs.msg import PoseArray, PoseStamped
-    from rclpy.duration import Duration
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
+class MocapSimNode(Node):
+    """Thin adapter around :class:`sot_sim.mocap.MocapSimulator` (see module docstring)."""
 
-    class MocapSimNode(Node):
-        """Thin adapter around :class:`sot_sim.mocap.MocapSimulator` (see module docstring)."""
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self.done = False
+        self.exit_code = 0
+        p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
+        self.params = p
+        scenarios = load_scenarios(resolve_config_path(p["scenarios_file"] or "scenarios.yaml"))
+        self.pool = scenarios.load_pool()
+        self.robot = self.pool.robot
+        setup = load_mocap_setup(resolve_config_path(p["mocap_config"] or "mocap.yaml"), self.robot)
+        bodies = p["bodies"] or setup.bodies
+        self.simulator = MocapSimulator(self.robot, bodies, setup.true_frames, noise_from_parameters(setup.noise, p),
+                                        seed=p["seed"])
+        noise = self.simulator.noise
+        summary = (f"{len(bodies)} bodies, noise σ_p={noise.position_std_m * 1e3:g} mm "
+                   f"σ_o={noise.orientation_std_deg:g}° occlusion={noise.occlusion_probability:g}")
+        if p["source"] == "joint_states":
+            self.pub = self.create_publisher(PoseArray, "mocap/bodies", STREAM_QOS)
+            self.pairs = StampPairs()
+            self.t0_ns: int | None = None
+            self.support_frame = self.robot.frame_id(SUPPORT_FRAME)
+            self.create_subscription(PoseStamped, "base_pose", self._on_base, STREAM_QOS)
+            self.create_subscription(JointState, "joint_states", self._on_joint_state, STREAM_QOS)
+            self.create_timer(0.05, lambda: self._publish_pairs(self.pairs.poll(time.monotonic())))
+            self.get_logger().info(summary + "; following joint_states")
+            return
+        run = simulate_scenario(scenarios[p["scenario"]], self.pool, scenarios, duration_s=p["duration_s"] or None,
+                                rate_hz=p["rate_hz"])
+        self.times, self.configurations = hold_first(run.result.times_s, p["lead_in_s"], run.result.configurations)
+        self.t_motion = float(run.result.times_s[0])
+        self.pub = self.create_publisher(PoseArray, "mocap/bodies", stream_qos(self.times.size))
+        self.gate = SubscriberGate(self, [self.pub], p["min_subscribers"], p["subscriber_timeout_s"],
+                                   p["start_delay_s"])
+        self.frame = 0
+        self.start_time = None
+        self.end_time = None
+        self.timer = self.create_timer(1.0 / p["rate_hz"], self._tick)
+        self.get_logger().info(summary + f"; scenario {p['scenario']}: {self.times.size} frames "
+                               f"({p['lead_in_s']:g} s standing first)")
 
-        def __init__(self) -> None:
-            super().__init__(NODE_NAME)
-            self.done = False
-            self.exit_code = 0
-            p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
-            self.params = p
-            scenarios = load_scenarios(resolve_config_path(p["scenarios_file"] or "scenarios.yaml"))
-            self.pool = scenarios.load_pool()
-            robot = self.pool.robot
-            setup = load_mocap_setup(resolve_config_path(p["mocap_config"] or "mocap.yaml"), robot)
-            bodies = p["bodies"] or setup.bodies
-            self.simulator = MocapSimulator(robot, bodies, setup.true_frames, noise_from_parameters(setup.noise, p),
-                                            seed=p["seed"])
-            self.robot = robot
-            qos = copy.copy(STREAM_QOS)
-            self.run = None
-            if p["source"] == "scenario":
-                self.run = simulate_scenario(scenarios[p["scenario"]], self.pool, scenarios,
-                                             duration_s=p["duration_s"] or None, rate_hz=p["rate_hz"])
-                qos.depth = max(qos.depth, self.run.result.times_s.size)
-            self.pub = self.create_publisher(PoseArray, "mocap/bodies", qos)
-            self.get_logger().info(
-                f"{len(bodies)} bodies, noise σ_p={self.simulator.noise.position_std_m * 1e3:g} mm "
-                f"σ_o={self.simulator.noise.orientation_std_deg:g}° occlusion={self.simulator.noise.occlusion_probability:g}"
-                + (f"; scenario {p['scenario']}: {self.run.result.times_s.size} frames" if self.run else "; following joint_states"))
-            if self.run is None:
-                self.base = None
-                self.t0 = None
-                self.create_subscription(PoseStamped, "base_pose", self._on_base, STREAM_QOS)
-                self.create_subscription(JointState, "joint_states", self._on_joint_state, STREAM_QOS)
-                return
-            self.frame = 0
-            self.start_time = None
-            self.matched_at = None
-            self.end_time = None
-            self.wait_started = self.get_clock().now()
-            self.timer = self.create_timer(1.0 / p["rate_hz"], self._tick)
+    # ---------------------------------------------------------------- source: joint_states
+    def _on_base(self, msg: PoseStamped) -> None:
+        self._publish_pairs(self.pairs.base(stamp_to_ns(msg.header.stamp), pose_to_xyzquat(msg.pose),
+                                            time.monotonic()))
 
-        # ---------------------------------------------------------------- source: joint_states
-        def _on_base(self, msg) -> None:
-            self.base = pose_to_xyzquat(msg.pose)
+    def _on_joint_state(self, msg: JointState) -> None:
+        self._publish_pairs(self.pairs.joint(stamp_to_ns(msg.header.stamp), msg, time.monotonic()))
 
-        def _on_joint_state(self, msg) -> None:
-            t_s, names, positions = joint_state_sample(msg)
-            q = np.array(self.robot.q_reference)
-            index = {n: k for k, n in enumerate(self.robot.actuated_joints)}
-            known = [(index[n], x) for n, x in zip(names, positions) if n in index]
-            if not known:
-                self.get_logger().warn("joint_states message without any of the robot's joints: ignored",
+    def _publish_pairs(self, pairs: list) -> None:
+        """One frame per joint sample, configured with the base pose of its own stamp (else from the support foot)."""
+        for msg, base in pairs:
+            t_ns = stamp_to_ns(msg.header.stamp)
+            sample = JointTrajectory(np.array([t_ns * 1e-9]), list(msg.name), np.asarray(msg.position)[None, :],
+                                     None if base is None else base[None, :], source="joint_states")
+            try:
+                q = to_configurations(sample, self.robot, self.support_frame)[0]
+            except TaskRecognitionError as err:
+                self.get_logger().warn(f"joint_states sample at {t_ns * 1e-9:.3f} s ignored: {err}",
                                        throttle_duration_sec=5.0)
+                continue
+            if self.t0_ns is None:
+                self.t0_ns = t_ns
+            self.pub.publish(pose_array_msg(msg.header.stamp, self.simulator.frame(q, (t_ns - self.t0_ns) * 1e-9),
+                                            MOCAP_FRAME))
+
+    # ---------------------------------------------------------------- source: scenario
+    def _tick(self) -> None:
+        if self.end_time is not None:
+            if (self.get_clock().now() - self.end_time).nanoseconds * 1e-9 >= self.params["linger_s"]:
+                self.done = True
+            return
+        if self.start_time is None:
+            if not self.gate.open():
                 return
-            qi = self.robot.joint_q_indices(self.robot.actuated_joints)
-            for k, x in known:
-                q[qi[k]] = x
-            if self.robot.free_flyer:
-                if self.base is not None:
-                    q[:7] = self.base
-                else:
-                    q[:7] = pin.SE3ToXYZQUAT(self._support_base(q))
-            if self.t0 is None:
-                self.t0 = t_s
-            self.pub.publish(pose_array_msg(msg.header.stamp, self.simulator.frame(q, t_s - self.t0), MOCAP_FRAME))
-
-        def _support_base(self, q: np.ndarray) -> pin.SE3:
-            fid = self.robot.frame_id(SUPPORT_FRAME)
-            if not hasattr(self, "_o_m_support"):
-                data = self.robot.model.createData()
-                pin.framesForwardKinematics(self.robot.model, data, self.robot.q_reference)
-                self._o_m_support = pin.SE3(data.oMf[fid])
-            return support_base_placement(self.robot, q, fid, self._o_m_support)
-
-        # ---------------------------------------------------------------- source: scenario
-        def _ready(self) -> bool:
-            now = self.get_clock().now()
-            if self.matched_at is None:
-                wanted, have = self.params["min_subscribers"], self.pub.get_subscription_count()
-                timeout = self.params["subscriber_timeout_s"]
-                waited = (now - self.wait_started).nanoseconds * 1e-9
-                if have >= wanted or (timeout > 0.0 and waited >= timeout):
-                    if have < wanted:
-                        self.get_logger().warn(f"{have} of {wanted} mocap/bodies subscribers after {timeout:g} s: publishing anyway")
-                    self.matched_at = now
-                else:
-                    return False
-            return (now - self.matched_at).nanoseconds * 1e-9 >= self.params["start_delay_s"]
-
-        def _tick(self) -> None:
-            if self.end_time is not None:
-                if (self.get_clock().now() - self.end_time).nanoseconds * 1e-9 >= self.params["linger_s"]:
-                    self.done = True
-                return
-            if self.start_time is None:
-                if not self._ready():
-                    return
-                self.start_time = self.get_clock().now()
-            times = self.run.result.times_s
-            # catch up to the wall clock: every frame is published, none is dropped
-            elapsed = (self.get_clock().now() - self.start_time).nanoseconds * 1e-9
-            while self.frame < times.size and times[self.frame] - times[0] <= elapsed + 1e-9:
-                k = self.frame
-                stamp = (self.start_time + Duration(nanoseconds=int(round((times[k] - times[0]) * 1e9)))).to_msg()
-                q = self.run.result.configurations[k]
-                self.pub.publish(pose_array_msg(stamp, self.simulator.frame(q, times[k] - times[0]), MOCAP_FRAME))
-                self.frame += 1
-            if self.frame >= times.size:
-                if self.params["loop"]:
-                    self.frame, self.start_time = 0, None
-                    self.matched_at = self.get_clock().now()
-                    self.simulator.reset()
-                else:
-                    self.get_logger().info(f"{times.size} mocap frames published")
-                    self.end_time = self.get_clock().now()
-
-    return MocapSimNode
+            self.start_time = self.get_clock().now()
+        times = self.times
+        # catch up to the wall clock: every frame is published, none is dropped
+        elapsed = (self.get_clock().now() - self.start_time).nanoseconds * 1e-9
+        while self.frame < times.size and times[self.frame] - times[0] <= elapsed + 1e-9:
+            k = self.frame
+            stamp = (self.start_time + Duration(nanoseconds=int(round((times[k] - times[0]) * 1e9)))).to_msg()
+            frame = self.simulator.frame(self.configurations[k], max(times[k] - self.t_motion, 0.0))
+            self.pub.publish(pose_array_msg(stamp, frame, MOCAP_FRAME))
+            self.frame += 1
+        if self.frame >= times.size:
+            if self.params["loop"]:
+                self.frame, self.start_time = 0, None
+                self.gate.reset()
+                self.simulator.reset()
+            else:
+                self.get_logger().info(f"{times.size} mocap frames published")
+                self.end_time = self.get_clock().now()
 
 
 def main(argv: list[str] | None = None) -> int:
-    def make(_args: list[str]):
-        return _make_node_class()()
-
-    return run_node(NODE_NAME, make, argv, help_message=help_text(SUMMARY, NODE_NAME, PARAMETERS))
+    return run_node(NODE_NAME, lambda args: MocapSimNode(), argv, help_message=help_text(SUMMARY, NODE_NAME, PARAMETERS))
 
 
 if __name__ == "__main__":

@@ -12,25 +12,36 @@ motion published is the one Talos makes tracking the stack's joints in MuJoCo (:
 measured joint positions and velocities and the measured base pose (a fall is logged; the motion then ends
 there).
 
-Stamps are the simulation times on the node clock, starting when the first sample is published. No sample is
-lost to discovery: the node waits for ``min_subscribers`` subscriptions to ``joint_states`` and the streams are
-reliable with a history deep enough for a whole motion. It exits after the motion unless ``loop``.
+Stamps are the simulation times on the node clock, starting when the first sample is published. The robot
+first stands still for ``lead_in_s`` (its initial configuration held, as a real robot stands before its stack
+starts: a live recognizer only trusts a motion whose start it saw). No sample is lost to discovery: the node
+waits for ``min_subscribers`` subscriptions to ``joint_states`` and the streams are reliable with a history deep
+enough for a whole motion. It exits after the motion unless ``loop``.
 """
 
 from __future__ import annotations
 
-import copy
 import json
 import sys
 import time
 
+from geometry_msgs.msg import PoseStamped
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from task_recognition.config import resolve_config_path
 from task_recognition.errors import ConfigError
-from task_recognition.nodes.common import (LATCHED_QOS, STREAM_QOS, ParamSpec, declare_parameters, help_text, joint_state_msg,
-                                           pose_stamped_msg, resolve_config_path, run_node)
+from task_recognition.nodes.conversions import joint_state_msg, pose_stamped_msg
+from task_recognition.nodes.parameters import ParamSpec, declare_parameters, help_text
+from task_recognition.nodes.qos import LATCHED_QOS, stream_qos
+from task_recognition.nodes.runner import SubscriberGate, run_node
 from task_recognition.pool import load_pool
 
 from sot_sim.physics import track_scenario
 from sot_sim.scenarios import load_scenarios, simulate_scenario
+from sot_sim.standing import stand_before
 
 NODE_NAME = "sot_sim"
 SUMMARY = "Simulated Talos: publishes one stack-of-tasks scenario on joint_states, base_pose and ground_truth."
@@ -38,17 +49,19 @@ SUMMARY = "Simulated Talos: publishes one stack-of-tasks scenario on joint_state
 PARAMETERS = (
     ParamSpec("scenario", str, "scenario id of scenarios_file (paper motions: 1, 2a, 2b, 3a, 3b, 4a, 4b, 5a, 5b)",
               read_only=True),
-    ParamSpec("scenarios_file", str, "scenario file; empty = the shared config/scenarios.yaml, relative = in the "
-              "config directory", read_only=True),
-    ParamSpec("pool_file", str, "task pool file; empty = the scenario file's pool, relative = in the config directory",
-              read_only=True),
+    ParamSpec("scenarios_file", str, "scenario file; empty = the shared config/scenarios.yaml, relative = from the "
+              "current directory, else in the config directory", read_only=True),
+    ParamSpec("pool_file", str, "task pool file; empty = the scenario file's pool, relative = from the current "
+              "directory, else in the config directory", read_only=True),
     ParamSpec("duration_s", float, "motion duration [s]; 0 = the scenario's own", low=0.0, high=600.0, read_only=True),
     ParamSpec("rate_hz", float, "sampling rate of the simulation and of joint_states [Hz]", low=1.0, high=2000.0,
               read_only=True),
     ParamSpec("physics", str, "'' = the kinematic motion; a servo setting of physics_file (nominal, soft, stiff) = "
               "the motion Talos makes tracking it in MuJoCo (measured joints and base pose)", read_only=True),
-    ParamSpec("physics_file", str, "physics setup; empty = the shared config/physics.yaml, relative = in the config "
-              "directory", read_only=True),
+    ParamSpec("physics_file", str, "physics setup; empty = the shared config/physics.yaml, relative = from the "
+              "current directory, else in the config directory", read_only=True),
+    ParamSpec("lead_in_s", float, "the robot stands still this long before the motion starts [s]", low=0.0,
+              high=60.0, read_only=True),
     ParamSpec("real_time", bool, "publish one sample per 1/rate_hz (false: as fast as possible)", read_only=True),
     ParamSpec("loop", bool, "start the motion over at its end instead of exiting", read_only=True),
     ParamSpec("min_subscribers", int, "joint_states subscriptions to wait for before the first sample (0: don't wait)",
@@ -60,108 +73,91 @@ PARAMETERS = (
 )
 
 
-def _make_node_class():
-    from rclpy.duration import Duration
-    from rclpy.node import Node
-    from std_msgs.msg import String
-    from sensor_msgs.msg import JointState
-    from geometry_msgs.msg import PoseStamped
+class SotSimNode(Node):
+    """Publishes a precomputed stack-of-tasks motion (see module docstring)."""
 
-    class SotSimNode(Node):
-        """Publishes a precomputed stack-of-tasks motion (see module docstring)."""
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self.done = False
+        self.exit_code = 0
+        p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
+        self.params = p
+        scenarios_path = resolve_config_path(p["scenarios_file"] or "scenarios.yaml")
+        scenarios = load_scenarios(scenarios_path)
+        scenario = scenarios[p["scenario"]]
+        pool = load_pool(resolve_config_path(p["pool_file"])) if p["pool_file"] else scenarios.load_pool()
+        started = time.monotonic()
+        run = simulate_scenario(scenario, pool, scenarios, duration_s=p["duration_s"] or None, rate_hz=p["rate_hz"])
+        trajectory, velocities = run.trajectory(pool.robot.actuated_joints), run.joint_velocities()
+        if p["physics"]:
+            motion = track_scenario(run, pool.robot, p["physics"],
+                                    resolve_config_path(p["physics_file"] or "physics.yaml", "sot_sim"))
+            trajectory, velocities = motion.trajectory, motion.velocities
+            self.get_logger().info(f"physics ({p['physics']} servos): joint tracking RMS {motion.tracking_rms_rad:.4f} rad")
+            if motion.fell:
+                self.get_logger().warn(f"scenario {scenario.id}: the robot fell at t={motion.fall_time_s:.3f} s; the "
+                                       "motion ends there")
+        self.trajectory, self.velocities = stand_before(trajectory, velocities, p["lead_in_s"])
+        self.t_first = float(self.trajectory.times_s[0])
+        if run.result.limit_violations:
+            first = run.result.limit_violations[0]
+            self.get_logger().warn(f"scenario {scenario.id}: joint {first[1]} leaves its limits at t={first[0]:.3f} s")
+        self.get_logger().info(
+            f"scenario {scenario.id} ({', '.join(scenario.task_names)}): {self.trajectory.n_samples} samples at "
+            f"{p['rate_hz']:g} Hz ({p['lead_in_s']:g} s standing first) simulated in "
+            f"{time.monotonic() - started:.2f} s ({scenarios_path})")
 
-        def __init__(self) -> None:
-            super().__init__(NODE_NAME)
-            self.done = False
-            self.exit_code = 0
-            p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
-            self.params = p
-            scenarios_path = resolve_config_path(p["scenarios_file"] or "scenarios.yaml")
-            scenarios = load_scenarios(scenarios_path)
-            scenario = scenarios[p["scenario"]]
-            pool = load_pool(resolve_config_path(p["pool_file"])) if p["pool_file"] else scenarios.load_pool()
-            started = time.monotonic()
-            run = simulate_scenario(scenario, pool, scenarios, duration_s=p["duration_s"] or None, rate_hz=p["rate_hz"])
-            self.trajectory = run.trajectory(pool.robot.actuated_joints)
-            self.velocities = run.joint_velocities()
-            if p["physics"]:
-                motion = track_scenario(run, pool.robot, p["physics"], resolve_config_path(p["physics_file"] or "physics.yaml", "sot_sim"))
-                self.trajectory, self.velocities = motion.trajectory, motion.velocities
-                self.get_logger().info(f"physics ({p['physics']} servos): joint tracking RMS {motion.tracking_rms_rad:.4f} rad")
-                if motion.fell:
-                    self.get_logger().warn(f"scenario {scenario.id}: the robot fell at t={motion.fall_time_s:.3f} s; the motion ends there")
-            if run.result.limit_violations:
-                first = run.result.limit_violations[0]
-                self.get_logger().warn(f"scenario {scenario.id}: joint {first[1]} leaves its limits at t={first[0]:.3f} s")
-            self.get_logger().info(
-                f"scenario {scenario.id} ({', '.join(scenario.task_names)}): {self.trajectory.n_samples} samples at "
-                f"{p['rate_hz']:g} Hz simulated in {time.monotonic() - started:.2f} s ({scenarios_path})")
+        qos = stream_qos(self.trajectory.n_samples)  # a whole motion fits the history
+        self.joint_pub = self.create_publisher(JointState, "joint_states", qos)
+        self.base_pub = self.create_publisher(PoseStamped, "base_pose", qos)
+        self.truth_pub = self.create_publisher(String, "ground_truth", LATCHED_QOS)
+        self.truth_pub.publish(String(data=json.dumps(run.ground_truth_dict(), sort_keys=True)))
+        self.gate = SubscriberGate(self, [self.joint_pub], p["min_subscribers"], p["subscriber_timeout_s"])
 
-            stream_qos = copy.copy(STREAM_QOS)
-            stream_qos.depth = max(STREAM_QOS.depth, self.trajectory.n_samples)  # a whole motion fits the history
-            self.joint_pub = self.create_publisher(JointState, "joint_states", stream_qos)
-            self.base_pub = self.create_publisher(PoseStamped, "base_pose", stream_qos)
-            self.truth_pub = self.create_publisher(String, "ground_truth", LATCHED_QOS)
-            self.truth_pub.publish(String(data=json.dumps(run.ground_truth_dict(), sort_keys=True)))
+        self.sample = 0
+        self.start_time = None  # node-clock time of the first sample
+        self.end_time = None
+        period = 1.0 / p["rate_hz"] if p["real_time"] else 0.01
+        self.timer = self.create_timer(period, self._tick)
 
-            self.sample = 0
-            self.start_time = None  # node-clock time of sample 0
-            self.wait_started = self.get_clock().now()
-            self.end_time = None
-            period = 1.0 / p["rate_hz"] if p["real_time"] else 0.01
-            self.timer = self.create_timer(period, self._tick)
+    def _publish(self, k: int) -> None:
+        offset_ns = int(round((self.trajectory.times_s[k] - self.t_first) * 1e9))
+        stamp = (self.start_time + Duration(nanoseconds=offset_ns)).to_msg()
+        self.joint_pub.publish(joint_state_msg(stamp, self.trajectory.joint_names, self.trajectory.positions[k],
+                                               self.velocities[k]))
+        if self.trajectory.base_poses is not None:
+            self.base_pub.publish(pose_stamped_msg(stamp, self.trajectory.base_poses[k]))
 
-        def _ready(self) -> bool:
-            wanted = self.params["min_subscribers"]
-            have = self.joint_pub.get_subscription_count()
-            if have >= wanted:
-                return True
-            timeout = self.params["subscriber_timeout_s"]
-            waited = (self.get_clock().now() - self.wait_started).nanoseconds * 1e-9
-            if timeout > 0.0 and waited >= timeout:
-                self.get_logger().warn(f"{have} of {wanted} joint_states subscribers after {timeout:g} s: publishing anyway")
-                return True
-            return False
-
-        def _publish(self, k: int) -> None:
-            stamp = (self.start_time + Duration(nanoseconds=int(round(self.trajectory.times_s[k] * 1e9)))).to_msg()
-            self.joint_pub.publish(joint_state_msg(stamp, self.trajectory.joint_names, self.trajectory.positions[k],
-                                                   self.velocities[k]))
-            if self.trajectory.base_poses is not None:
-                self.base_pub.publish(pose_stamped_msg(stamp, self.trajectory.base_poses[k]))
-
-        def _tick(self) -> None:
-            if self.end_time is not None:  # motion over: linger for late ground-truth subscribers, then exit
-                if (self.get_clock().now() - self.end_time).nanoseconds * 1e-9 >= self.params["linger_s"]:
-                    self.done = True
+    def _tick(self) -> None:
+        if self.end_time is not None:  # motion over: linger for late ground-truth subscribers, then exit
+            if (self.get_clock().now() - self.end_time).nanoseconds * 1e-9 >= self.params["linger_s"]:
+                self.done = True
+            return
+        if self.start_time is None:
+            if not self.gate.open():
                 return
-            if self.start_time is None:
-                if not self._ready():
-                    return
-                self.start_time = self.get_clock().now()
-                self.get_logger().info(f"publishing {self.trajectory.n_samples} samples")
-            count = 1 if self.params["real_time"] else self.trajectory.n_samples - self.sample
-            for _ in range(count):
-                self._publish(self.sample)
-                self.sample += 1
-            if self.sample < self.trajectory.n_samples:
-                return
-            if self.params["loop"]:
-                self.sample, self.start_time = 0, self.get_clock().now()
-                return
-            for pub in (self.joint_pub, self.base_pub):
-                pub.wait_for_all_acked(Duration(seconds=5.0))
-            self.get_logger().info("motion published")
-            self.end_time = self.get_clock().now()
-
-    return SotSimNode
+            self.start_time = self.get_clock().now()
+            self.get_logger().info(f"publishing {self.trajectory.n_samples} samples")
+        count = 1 if self.params["real_time"] else self.trajectory.n_samples - self.sample
+        for _ in range(count):
+            self._publish(self.sample)
+            self.sample += 1
+        if self.sample < self.trajectory.n_samples:
+            return
+        if self.params["loop"]:
+            self.sample, self.start_time = 0, self.get_clock().now()
+            return
+        for pub in (self.joint_pub, self.base_pub):
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+        self.get_logger().info("motion published")
+        self.end_time = self.get_clock().now()
 
 
-def make_node(args: list[str]):
+def make_node(args: list[str]) -> SotSimNode:
     if args:
         msg = f"unexpected arguments {args} (parameters go after --ros-args: -p scenario:=2a)"
         raise ConfigError(msg)
-    return _make_node_class()()
+    return SotSimNode()
 
 
 def main(argv: list[str] | None = None) -> int:

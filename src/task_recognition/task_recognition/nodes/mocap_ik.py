@@ -14,13 +14,20 @@ import sys
 
 import numpy as np
 import pinocchio as pin
+from geometry_msgs.msg import PoseArray, PoseStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
 
 from ..calibration import load_calibration
+from ..config import resolve_config_path
 from ..errors import ConfigError
+from ..messages import stamp_to_ns
 from ..mocap_ik import IKOptions, MocapIK, check_bodies, load_tracked_bodies
 from ..robot import load_robot
-from .common import (STREAM_QOS, ParamSpec, declare_parameters, help_text, joint_state_msg, pose_stamped_msg,
-                     resolve_config_path, run_node, stamp_to_s)
+from .conversions import joint_state_msg, pose_array_poses, pose_stamped_msg
+from .parameters import ParamSpec, declare_parameters, help_text
+from .qos import STREAM_QOS
+from .runner import run_node
 
 NODE_NAME = "mocap_ik"
 SUMMARY = ("Motion-capture IK (Hak et al. 2012, eq. 10-12): mocap/bodies (PoseArray) -> joint_states + base_pose, "
@@ -50,75 +57,64 @@ OPTION_KEYS = ("position_weight", "orientation_weight", "max_iterations", "toler
                "max_position_residual_m", "solver")
 
 
-def _make_node_class():
-    from geometry_msgs.msg import PoseArray, PoseStamped
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
+class MocapIKNode(Node):
+    """Thin adapter: PoseArray → calibration (12) → :class:`MocapIK` (10–11) → JointState + PoseStamped."""
 
-    class MocapIKNode(Node):
-        """Thin adapter: PoseArray → calibration (12) → :class:`MocapIK` (10–11) → JointState + PoseStamped."""
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        p = declare_parameters(self, SPECS, config_name=NODE_NAME)
+        self.params = p
+        self.robot = load_robot(resolve_config_path(p["robot"] or "robot.yaml"))
+        if p["bodies"]:
+            bodies = check_bodies(p["bodies"], self.robot, f"{NODE_NAME} parameter bodies")
+        else:
+            bodies = load_tracked_bodies(resolve_config_path(p["mocap_config"] or "mocap.yaml"), self.robot)
+        self.calibration = load_calibration(resolve_config_path(p["calibration"] or "mocap_calibration.yaml"))
+        missing = [b for b in bodies if b not in self.calibration.body_offsets]
+        if missing:
+            raise ConfigError(f"{NODE_NAME}: the calibration has no offset for tracked body {missing[0]!r}")
+        options = IKOptions(**{key: p[key] for key in OPTION_KEYS})
+        options.validate(f"{NODE_NAME} parameters")
+        self.ik = MocapIK(self.robot, bodies, options)
+        self.joint_index = self.robot.joint_q_indices(self.robot.actuated_joints)
+        self.q_prev: np.ndarray | None = None
+        self.t_prev: float | None = None
+        self.solved = 0
+        self.failed = 0
+        self.joint_pub = self.create_publisher(JointState, "joint_states", STREAM_QOS)
+        self.base_pub = self.create_publisher(PoseStamped, "base_pose", STREAM_QOS)
+        self.create_subscription(PoseArray, "mocap/bodies", self._on_frame, STREAM_QOS)
+        self.get_logger().info(f"tracking {len(bodies)} bodies; solver {options.solver}")
 
-        def __init__(self) -> None:
-            super().__init__(NODE_NAME)
-            p = declare_parameters(self, SPECS, config_name=NODE_NAME)
-            self.params = p
-            self.robot = load_robot(resolve_config_path(p["robot"] or "robot.yaml"))
-            if p["bodies"]:
-                bodies = check_bodies(p["bodies"], self.robot, f"{NODE_NAME} parameter bodies")
-            else:
-                bodies = load_tracked_bodies(resolve_config_path(p["mocap_config"] or "mocap.yaml"), self.robot)
-            self.calibration = load_calibration(resolve_config_path(p["calibration"] or "mocap_calibration.yaml"))
-            missing = [b for b in bodies if b not in self.calibration.body_offsets]
-            if missing:
-                raise ConfigError(f"{NODE_NAME}: the calibration has no offset for tracked body {missing[0]!r}")
-            options = IKOptions(**{key: p[key] for key in OPTION_KEYS})
-            options.validate(f"{NODE_NAME} parameters")
-            self.ik = MocapIK(self.robot, bodies, options)
-            self.joint_index = self.robot.joint_q_indices(self.robot.actuated_joints)
-            self.q_prev: np.ndarray | None = None
-            self.t_prev: float | None = None
-            self.solved = 0
-            self.failed = 0
-            self.joint_pub = self.create_publisher(JointState, "joint_states", STREAM_QOS)
-            self.base_pub = self.create_publisher(PoseStamped, "base_pose", STREAM_QOS)
-            self.create_subscription(PoseArray, "mocap/bodies", self._on_frame, STREAM_QOS)
-            self.get_logger().info(f"tracking {len(bodies)} bodies; solver {options.solver}")
-
-        def _on_frame(self, msg) -> None:
-            if len(msg.poses) != len(self.ik.bodies):
-                self.get_logger().warn(f"mocap frame with {len(msg.poses)} poses for {len(self.ik.bodies)} tracked "
-                                       "bodies: ignored", throttle_duration_sec=self.params["failure_log_period_s"])
-                return
-            poses = np.array([[p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y,
-                               p.orientation.z, p.orientation.w] for p in msg.poses])
-            targets = self.calibration.apply(self.ik.bodies, poses)
-            q_warm = self.q_prev if self.q_prev is not None else self.ik.cold_start(targets)
-            frame = self.ik.solve(targets, q_warm)
-            t_s = stamp_to_s(msg.header.stamp)
-            if not frame.ok:
-                self.failed += 1
-                self.get_logger().warn(f"mocap frame at t={t_s:.3f} s not solved ({frame.status.value}: {frame.message}); "
-                                       f"{self.failed} so far", throttle_duration_sec=self.params["failure_log_period_s"])
-                return
-            velocity = np.zeros(self.robot.nv)
-            if self.q_prev is not None and self.t_prev is not None and t_s > self.t_prev:
-                velocity = pin.difference(self.robot.model, self.q_prev, frame.q) / (t_s - self.t_prev)
-            self.q_prev, self.t_prev = frame.q, t_s
-            self.solved += 1
-            root_nv = self.robot.nv - len(self.robot.actuated_joints)
-            self.joint_pub.publish(joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
-                                                   velocity[root_nv:]))
-            if self.robot.free_flyer:
-                self.base_pub.publish(pose_stamped_msg(msg.header.stamp, frame.q[:7]))
-
-    return MocapIKNode
+    def _on_frame(self, msg) -> None:
+        if len(msg.poses) != len(self.ik.bodies):
+            self.get_logger().warn(f"mocap frame with {len(msg.poses)} poses for {len(self.ik.bodies)} tracked "
+                                   "bodies: ignored", throttle_duration_sec=self.params["failure_log_period_s"])
+            return
+        poses = pose_array_poses(msg)
+        targets = self.calibration.apply(self.ik.bodies, poses)
+        q_warm = self.q_prev if self.q_prev is not None else self.ik.cold_start(targets)
+        frame = self.ik.solve(targets, q_warm)
+        t_s = stamp_to_ns(msg.header.stamp) * 1e-9
+        if not frame.ok:
+            self.failed += 1
+            self.get_logger().warn(f"mocap frame at t={t_s:.3f} s not solved ({frame.status.value}: {frame.message}); "
+                                   f"{self.failed} so far", throttle_duration_sec=self.params["failure_log_period_s"])
+            return
+        velocity = np.zeros(self.robot.nv)
+        if self.q_prev is not None and self.t_prev is not None and t_s > self.t_prev:
+            velocity = pin.difference(self.robot.model, self.q_prev, frame.q) / (t_s - self.t_prev)
+        self.q_prev, self.t_prev = frame.q, t_s
+        self.solved += 1
+        root_nv = self.robot.nv - len(self.robot.actuated_joints)
+        self.joint_pub.publish(joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
+                                               velocity[root_nv:]))
+        if self.robot.free_flyer:
+            self.base_pub.publish(pose_stamped_msg(msg.header.stamp, frame.q[:7]))
 
 
 def main(argv: list[str] | None = None) -> int:
-    def make(_args: list[str]):
-        return _make_node_class()()
-
-    return run_node(NODE_NAME, make, argv, help_message=help_text(SUMMARY, NODE_NAME, SPECS))
+    return run_node(NODE_NAME, lambda args: MocapIKNode(), argv, help_message=help_text(SUMMARY, NODE_NAME, SPECS))
 
 
 if __name__ == "__main__":

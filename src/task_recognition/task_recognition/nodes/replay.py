@@ -13,7 +13,7 @@ topics lost how many messages and exits with code 1. Message types are resolved 
 the ROS installation declares (ament index ``rosidl_interfaces``): no module named by the data is imported.
 
 Topics named ``ground_truth`` are published reliable + transient_local (late subscribers get them); the other
-streams reliable with a deep history (:data:`~task_recognition.nodes.common.STREAM_QOS`). With a start offset,
+streams reliable with a deep history (:data:`~task_recognition.nodes.qos.STREAM_QOS`). With a start offset,
 each latched topic still gets its last message from before the offset.
 
 Options on the command line override the parameters of ``config/replay.yaml``; ``--ros-args -r`` remapping
@@ -31,7 +31,9 @@ from typing import Any
 
 from ..bag import open_bag
 from ..errors import BagError, ConfigError
-from .common import LATCHED_QOS, STREAM_QOS, ParamSpec, declare_parameters, help_text, run_node
+from .parameters import ParamSpec, declare_parameters, help_text
+from .qos import LATCHED_QOS, STREAM_QOS
+from .runner import run_node
 
 NODE_NAME = "replay"
 SUMMARY = "Plays a rosbag2 bag (mcap or sqlite3) onto the ROS graph with its original topics, types and timing."

@@ -18,7 +18,8 @@ import sys
 import time
 from dataclasses import dataclass
 
-from .common import LATCHED_QOS, diagnostics_to_names, ground_truth_names
+from .conversions import diagnostics_to_names, ground_truth_names
+from .qos import LATCHED_QOS
 
 TRUTH_GRACE_S = 1.0  # [s] after start-up, results wait this long for the ground truth before being printed
 
