@@ -63,7 +63,7 @@ def test_replay_waits_for_the_recognizer_not_for_any_subscriber(ros_env: dict, t
     it plays only after --wait-timeout, saying so."""
     from sensor_msgs.msg import JointState
 
-    from task_recognition.nodes.common import STREAM_QOS
+    from task_recognition.nodes.qos import STREAM_QOS
 
     with listener(ros_env) as ros:
         ros.subscribe(JointState, "/joint_states", STREAM_QOS)
@@ -80,7 +80,7 @@ def test_paper_mocap_bags_do_not_wait_for_a_ground_truth_subscriber(ros_env: dic
     """bags/paper_mocap carry /ground_truth/joint_states: replay waits only on /joint_states."""
     from sensor_msgs.msg import JointState
 
-    from task_recognition.nodes.common import STREAM_QOS
+    from task_recognition.nodes.qos import STREAM_QOS
 
     with listener(ros_env) as ros:
         ros.subscribe(JointState, "/joint_states", STREAM_QOS)
