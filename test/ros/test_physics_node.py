@@ -25,7 +25,7 @@ def test_a_physics_motion_reaches_a_subscriber(tmp_path: Path, ros_env: dict) ->
         node = subprocess.run(
             [sys.executable, "-m", "sot_sim.nodes.sot_sim_node", "--ros-args", "-p", "scenario:=2a",
              "-p", f"duration_s:={DURATION_S}", "-p", "physics:=nominal", "-p", "real_time:=false",
-             "-p", "linger_s:=2.0", "-p", "subscriber_timeout_s:=20.0"],
+             "-p", "linger_s:=2.0", "-p", "subscriber_timeout_s:=20.0", "-p", "lead_in_s:=0.0"],
             env=ros_env, capture_output=True, text=True, timeout=60)
         out, _ = listener.communicate(timeout=30)
     finally:
