@@ -57,9 +57,28 @@ define check_system_libs
 	done
 endef
 
+# Optional programs: the browser tests of the HTML report run in Debian's headless `chromium`. As root
+# install it with apt-get; otherwise say that those tests will be skipped (not an error).
+SYSTEM_TOOLS := chromium:chromium
+define check_system_tools
+	@for entry in $(SYSTEM_TOOLS); do \
+	  tool=$${entry%%:*}; pkg=$${entry##*:}; \
+	  if ! command -v "$$tool" >/dev/null; then \
+	    if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	      echo "$$tool not found: installing $$pkg with apt-get"; \
+	      apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$pkg >/dev/null \
+	        || echo "warning: could not install $$pkg: the tests that need $$tool will be skipped" >&2; \
+	    else \
+	      echo "note: $$tool not found: the tests that need it will be skipped (sudo apt-get install $$pkg)" >&2; \
+	    fi; \
+	  fi; \
+	done
+endef
+
 # Pinned dependencies, then both packages in editable mode (source edits show up without reinstalling).
 $(VENV_STAMP): $(ROOT)/requirements.txt $(foreach p,$(PACKAGES),$(ROOT)/src/$(p)/setup.py $(ROOT)/src/$(p)/setup.cfg) | $(PY)
 	$(check_system_libs)
+	$(check_system_tools)
 	$(PY) -m pip install -q -r $(ROOT)/requirements.txt
 	$(PY) -m pip install -q --no-deps $(foreach p,$(PACKAGES),-e $(ROOT)/src/$(p))
 	touch $@

@@ -53,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="analyse what is readable of a damaged bag (and say how much) instead of refusing it")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     parser.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write Fig. 6/7-style PNG plots to DIR")
+    parser.add_argument("--html", type=Path, default=None, metavar="OUT", help="write a self-contained HTML report (3D replay, tasks, figures) to OUT")
     return parser
 
 
@@ -105,9 +106,15 @@ def main(argv: list[str]) -> int:
     if args.plot is not None:
         from .plots import write_plots
 
-        written = write_plots(result, args.plot)
+        written = write_plots(result, args.plot, pool.names)
         if not args.json:
             print(f"plots: {', '.join(str(p) for p in written)}")
+    if args.html is not None:
+        from .html_report import write_report
+
+        size = write_report(args.html, trajectory, result, pool, truth, title=str(args.bag))
+        if not args.json:
+            print(f"report: {args.html} ({size / 1e6:.2f} MB)")
     if args.json:
         print(json.dumps(result.to_dict()))
     else:

@@ -77,6 +77,7 @@ class RobotModel:
     locked_joints: list[str] = field(default_factory=list)
     actuated_joints: list[str] = field(default_factory=list)
     controlled_mask: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (nv,) 1 where the joint is driven
+    urdf_path: Path | None = None  # the URDF file (its visual meshes are drawn by the HTML report)
 
     def __post_init__(self) -> None:
         first = 2 if self.free_flyer else 1
@@ -181,5 +182,6 @@ def load_robot(path: str | Path) -> RobotModel:
         msg = f"{where}: locked_joints must be a list of joint names"
         raise ConfigError(msg)
     return RobotModel(
-        model=model, q_reference=q_ref, free_flyer=free_flyer, source=str(urdf.name), locked_joints=[str(n) for n in locked]
+        model=model, q_reference=q_ref, free_flyer=free_flyer, source=str(urdf.name), locked_joints=[str(n) for n in locked],
+        urdf_path=urdf,
     )
