@@ -18,6 +18,7 @@ from .errors import ConfigError
 from .pool import TaskPool, load_pool
 from .results import Method, RecognitionResult
 from .reverse_control import RecognitionOptions, recognize
+from .trajectory import JointTrajectory
 
 
 def analyze_bag(
@@ -32,9 +33,20 @@ def analyze_bag(
     ``salvage``, which analyses what is readable and says how much. Every failure is a one-line
     :class:`~task_recognition.errors.TaskRecognitionError` (picklable: safe to call from Dask workers).
     """
+    return analyze_trajectory(read_bag_trajectory(bag, pool, topic, base_topic, salvage), pool, options)
+
+
+def read_bag_trajectory(
+    bag: str | Path, pool: TaskPool, topic: str = JOINT_STATES_TOPIC, base_topic: str | None = BASE_POSE_TOPIC, salvage: bool = False,
+) -> JointTrajectory:
+    """The joint trajectory of ``bag`` that :func:`analyze_bag` recognises (with its repair ``warnings``)."""
     robot = pool.robot
-    trajectory = read_trajectory(bag, topic=topic, base_topic=base_topic or None, robot_joints=robot.actuated_joints,
-                                 velocity_limits=robot.velocity_limits(), salvage=salvage)
+    return read_trajectory(bag, topic=topic, base_topic=base_topic or None, robot_joints=robot.actuated_joints,
+                           velocity_limits=robot.velocity_limits(), salvage=salvage)
+
+
+def analyze_trajectory(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
+    """:func:`recognize`, with what reading the trajectory repaired or dropped first in the warnings."""
     result = recognize(trajectory, pool, options)
     result.warnings = list(trajectory.warnings) + list(result.warnings)
     return result
@@ -101,7 +113,8 @@ def main(argv: list[str]) -> int:
         raise ConfigError(msg)
     pool = load_pool(args.pool if args.pool is not None else config_file("task_pool.yaml"))
     options = RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms)
-    result = analyze_bag(args.bag, pool, options, topic=args.topic, base_topic=args.base_topic, salvage=args.salvage)
+    trajectory = read_bag_trajectory(args.bag, pool, topic=args.topic, base_topic=args.base_topic, salvage=args.salvage)
+    result = analyze_trajectory(trajectory, pool, options)
     truth = read_ground_truth(args.bag)
     if args.plot is not None:
         from .plots import write_plots
