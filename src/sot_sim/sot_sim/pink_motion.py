@@ -25,6 +25,8 @@ without each task (every resolved target unchanged) and keeps the tasks whose re
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -239,18 +241,36 @@ def _at_limit(robot, q: np.ndarray, v: np.ndarray, motion: PinkMotion) -> bool:
     return False
 
 
+@contextlib.contextmanager
+def _quiet_pink():
+    """pink logs a warning per step for a configuration out of its limits (re-simulations may leave them)."""
+    previous = logging.root.manager.disable
+    logging.disable(logging.WARNING)
+    try:
+        yield
+    finally:
+        logging.disable(previous)
+
+
 def simulate_pink(
     motion: PinkMotion,
     pool: TaskPool,
     q0: np.ndarray | None = None,
     resolved: dict[str, ResolvedTarget] | None = None,
+    check_limits: bool = True,
 ) -> PinkRun:
     """Run pink on ``motion`` from ``q0`` (default: the robot's reference posture) at ``motion.rate_hz``.
 
     Targets are resolved at each task's start unless ``resolved`` gives them (re-simulations keep the
-    original's). Raises :class:`SolverError` if the QP has no solution or (without ConfigurationLimit) the
-    motion leaves the joint limits.
+    original's). Raises :class:`SolverError` if the QP has no solution or, with ``check_limits``, if the motion
+    leaves the joint limits (possible only without ConfigurationLimit).
     """
+    with _quiet_pink():
+        return _simulate_pink(motion, pool, q0, resolved, check_limits)
+
+
+def _simulate_pink(motion: PinkMotion, pool: TaskPool, q0: np.ndarray | None, resolved: dict[str, ResolvedTarget] | None,
+                   check_limits: bool) -> PinkRun:
     robot = pool.robot
     model = robot.model
     dt = 1.0 / motion.rate_hz
@@ -295,11 +315,17 @@ def simulate_pink(
         if posture is not None:
             active.append(posture)
         # the pool tasks compute their own kinematics; pink's limits and posture need only q
+        if check_limits:
+            violations = robot.joint_limit_violations(q)
+            if violations:
+                name, value, lower, upper = violations[0]
+                msg = f"{motion.name}: joint {name} left its limits at t={t:.3f} s ({value:.4f} not in [{lower:.4f}, {upper:.4f}])"
+                raise SolverError(msg)
         configuration = pink.Configuration(model, data, q, copy_data=False, forward_kinematics=False)
         try:
             v = pink.solve_ik(configuration, active, dt, solver=PINK_SOLVER, damping=PINK_DAMPING, limits=limits,
-                              constraints=[support])
-        except Exception as err:  # pink's NoSolutionFound / NotWithinConfigurationLimits and qpsolvers' errors
+                              constraints=[support], safety_break=False)
+        except Exception as err:  # pink's NoSolutionFound and qpsolvers' errors
             msg = f"{motion.name}: pink failed at t={t:.3f} s ({type(err).__name__}: {err})"
             raise SolverError(msg) from err
         if not np.all(np.isfinite(v)):
@@ -333,7 +359,7 @@ def pink_truth(run: PinkRun, pool: TaskPool, tolerance_rad: float = IDENTIFIABIL
     changes: dict[str, np.ndarray] = {}
     checks = []
     for name in motion.task_names:
-        other = simulate_pink(motion.without(name), pool, run.configurations[0], run.resolved)
+        other = simulate_pink(motion.without(name), pool, run.configurations[0], run.resolved, check_limits=False)
         changes[name] = np.max(np.abs(other.configurations[:, root:] - run.configurations[:, root:]), axis=1)
         change = float(changes[name].max())
         checks.append(IdentifiabilityCheck(name, change, change >= tolerance_rad))
