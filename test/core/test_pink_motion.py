@@ -5,15 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sot_sim.pink_motion import (
-    PinkMotion,
-    PinkMotionOptions,
-    PinkTaskSpec,
-    min_jerk,
-    pink_truth,
-    random_pink_motion,
-    simulate_pink,
-)
+from sot_sim.pink_motion import PinkMotion, PinkTaskSpec, min_jerk, simulate_pink
+from sot_sim.pink_random import PinkMotionOptions, pink_truth, random_pink_motion
 from sot_sim.sampling import Interpolation, Sampling, resample
 from sot_sim.scenarios import TargetKind, TargetSpec, TaskSpec
 from task_recognition.configuration import Configuration

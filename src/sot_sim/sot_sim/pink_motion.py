@@ -18,9 +18,7 @@ its start to the target over ``min_jerk_s`` (the error reference e*(t) = (1 − 
 15τ⁴ + 6τ⁵). A task may enter the stack at ``start_s`` and leave it at ``stop_s`` (stack switches); its target
 is resolved against the configuration at its start.
 
-Truth is, as for the stack of tasks, the identifiable set: :func:`pink_truth` re-simulates the motion
-without each task (every resolved target unchanged) and keeps the tasks whose removal moves a joint by more than
-:data:`sot_sim.scenarios.IDENTIFIABILITY_TOLERANCE_RAD`.
+Random motions and their truth (the identifiable task set) are in :mod:`sot_sim.pink_random`.
 """
 
 from __future__ import annotations
@@ -28,8 +26,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import warnings
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -41,15 +38,7 @@ from task_recognition.stack import SUPPORT_GAIN
 from task_recognition.tasks import Task
 from task_recognition.trajectory import JointTrajectory
 
-from .scenarios import (
-    DEFAULT_RATE_HZ,
-    IDENTIFIABILITY_TOLERANCE_RAD,
-    IdentifiabilityCheck,
-    TargetKind,
-    TaskSpec,
-    random_task_specs,
-    resolve_target,
-)
+from .scenarios import DEFAULT_RATE_HZ, TaskSpec, resolve_target
 
 with warnings.catch_warnings():  # qpsolvers warns about solvers it does not find
     warnings.simplefilter("ignore")
@@ -61,7 +50,6 @@ with warnings.catch_warnings():  # qpsolvers warns about solvers it does not fin
 PINK_SOLVER = "quadprog"
 PINK_DAMPING = 1e-8  # Tikhonov weight δ of the QP (quadprog needs a positive-definite Hessian)
 DEFAULT_POSTURE_GAIN = 1.0  # [1/s] posture task's λ (its pull is set by its cost)
-COST_RANGE = (1.0, 10.0)  # weights of the random tasks
 LIMIT_TOLERANCE_RAD = 1e-3  # a joint closer than this to a bound is "at" it
 VELOCITY_SATURATION = 0.99  # |v| above this share of the bound is "at" the velocity limit
 
@@ -269,10 +257,7 @@ def simulate_pink(
         return _simulate_pink(motion, pool, q0, resolved, check_limits)
 
 
-def _simulate_pink(motion: PinkMotion, pool: TaskPool, q0: np.ndarray | None, resolved: dict[str, ResolvedTarget] | None,
-                   check_limits: bool) -> PinkRun:
-    robot = pool.robot
-    model = robot.model
+def _check(motion: PinkMotion) -> None:
     dt = 1.0 / motion.rate_hz
     for spec in motion.tasks:
         if not 0.0 < spec.spec.gain * dt <= 1.0:
@@ -281,193 +266,82 @@ def _simulate_pink(motion: PinkMotion, pool: TaskPool, q0: np.ndarray | None, re
         if spec.min_jerk_s is not None and not spec.min_jerk_s > 0.0:
             msg = f"{motion.name} task {spec.name!r}: min_jerk_s must be > 0, got {spec.min_jerk_s}"
             raise ConfigError(msg)
+
+
+class _Controller:
+    """pink's QP for ``motion`` at one control step: the active tasks' references, the solve, its checks."""
+
+    def __init__(self, motion: PinkMotion, pool: TaskPool, q0: np.ndarray, resolved: dict[str, ResolvedTarget]) -> None:
+        self.motion, self.pool, self.resolved = motion, pool, resolved
+        self.dt = 1.0 / motion.rate_hz
+        self.kinematics = _Kinematics(pool)
+        pool.support.hold(self.kinematics(q0))
+        self.support = PoolTask(pool.support, self.kinematics, 1.0, SUPPORT_GAIN * self.dt)
+        self.adapters = {s.name: PoolTask(pool[s.name], self.kinematics, s.cost, s.spec.gain * self.dt) for s in motion.tasks}
+        self.posture = None
+        if motion.posture_cost is not None:
+            self.posture = PostureTask(cost=float(motion.posture_cost), gain=motion.posture_gain * self.dt)
+            self.posture.set_target(q0)
+        self.limits = _limits(pool.robot.model, motion)
+        self.data = pool.robot.model.createData()
+
+    def references(self, q: np.ndarray, t: float) -> dict[str, np.ndarray]:
+        """Set the reference of every task active at ``t`` (resolving targets at a task's start); their errors."""
+        conf = self.kinematics(q)
+        errors = {}
+        for spec in self.motion.tasks:
+            if spec.active(t, self.dt):
+                task = self.pool[spec.name]
+                if spec.name not in self.resolved:
+                    self.resolved[spec.name] = _resolve(task, spec, conf)
+                _set_reference(task, spec, self.resolved[spec.name], t)
+                errors[spec.name] = task.compute_error(conf)
+        return errors
+
+    def velocity(self, q: np.ndarray, active: list[str], t: float) -> np.ndarray:
+        """pink's velocity for the tasks ``active`` at ``q`` (references already set)."""
+        tasks = [self.adapters[name] for name in active] + ([self.posture] if self.posture is not None else [])
+        # the pool tasks compute their own kinematics; pink's limits and posture need only q
+        configuration = pink.Configuration(self.pool.robot.model, self.data, q, copy_data=False, forward_kinematics=False)
+        try:
+            v = pink.solve_ik(configuration, tasks, self.dt, solver=PINK_SOLVER, damping=PINK_DAMPING, limits=self.limits,
+                              constraints=[self.support], safety_break=False)
+        except Exception as err:  # pink's NoSolutionFound and qpsolvers' errors
+            msg = f"{self.motion.name}: pink failed at t={t:.3f} s ({type(err).__name__}: {err})"
+            raise SolverError(msg) from err
+        if not np.all(np.isfinite(v)):
+            msg = f"{self.motion.name}: pink returned a non-finite velocity at t={t:.3f} s"
+            raise SolverError(msg)
+        return v
+
+    def check_limits(self, q: np.ndarray, t: float) -> None:
+        violations = self.pool.robot.joint_limit_violations(q)
+        if violations:
+            name, value, lower, upper = violations[0]
+            msg = f"{self.motion.name}: joint {name} left its limits at t={t:.3f} s ({value:.4f} not in [{lower:.4f}, {upper:.4f}])"
+            raise SolverError(msg)
+
+
+def _simulate_pink(motion: PinkMotion, pool: TaskPool, q0: np.ndarray | None, resolved: dict[str, ResolvedTarget] | None,
+                   check_limits: bool) -> PinkRun:
+    _check(motion)
+    model = pool.robot.model
+    q = np.array(pool.robot.q_reference if q0 is None else q0, dtype=float)
+    controller = _Controller(motion, pool, q, dict(resolved or {}))
     steps = int(round(motion.duration_s * motion.rate_hz)) + 1
-    q = np.array(robot.q_reference if q0 is None else q0, dtype=float)
-    kinematics = _Kinematics(pool)
-    conf0 = kinematics(q)
-    pool.support.hold(conf0)
-    support = PoolTask(pool.support, kinematics, 1.0, SUPPORT_GAIN * dt)
-    adapters = {spec.name: PoolTask(pool[spec.name], kinematics, spec.cost, spec.spec.gain * dt) for spec in motion.tasks}
-    posture = None
-    if motion.posture_cost is not None:
-        posture = PostureTask(cost=float(motion.posture_cost), gain=motion.posture_gain * dt)
-        posture.set_target(q)
-    limits = _limits(model, motion)
-    resolved = dict(resolved or {})
-    data = model.createData()
     configurations = np.zeros((steps, model.nq))
     velocities = np.zeros((steps, model.nv))
     errors = {spec.name: np.full((steps, pool[spec.name].dim), np.nan) for spec in motion.tasks}
     limit_samples = 0
     for k in range(steps):
-        t = k * dt
-        conf = kinematics(q)
-        active = []
-        for spec in motion.tasks:
-            if not spec.active(t, dt):
-                continue
-            task = pool[spec.name]
-            if spec.name not in resolved:
-                resolved[spec.name] = _resolve(task, spec, conf)
-            _set_reference(task, spec, resolved[spec.name], t)
-            errors[spec.name][k] = task.compute_error(conf)
-            active.append(adapters[spec.name])
-        if posture is not None:
-            active.append(posture)
-        # the pool tasks compute their own kinematics; pink's limits and posture need only q
+        t = k * controller.dt
+        active = controller.references(q, t)
+        for name, error in active.items():
+            errors[name][k] = error
         if check_limits:
-            violations = robot.joint_limit_violations(q)
-            if violations:
-                name, value, lower, upper = violations[0]
-                msg = f"{motion.name}: joint {name} left its limits at t={t:.3f} s ({value:.4f} not in [{lower:.4f}, {upper:.4f}])"
-                raise SolverError(msg)
-        configuration = pink.Configuration(model, data, q, copy_data=False, forward_kinematics=False)
-        try:
-            v = pink.solve_ik(configuration, active, dt, solver=PINK_SOLVER, damping=PINK_DAMPING, limits=limits,
-                              constraints=[support], safety_break=False)
-        except Exception as err:  # pink's NoSolutionFound and qpsolvers' errors
-            msg = f"{motion.name}: pink failed at t={t:.3f} s ({type(err).__name__}: {err})"
-            raise SolverError(msg) from err
-        if not np.all(np.isfinite(v)):
-            msg = f"{motion.name}: pink returned a non-finite velocity at t={t:.3f} s"
-            raise SolverError(msg)
+            controller.check_limits(q, t)
+        v = controller.velocity(q, list(active), t)
         configurations[k], velocities[k] = q, v
-        limit_samples += _at_limit(robot, q, v, motion)
-        q = pin.integrate(model, q, v * dt)
-    return PinkRun(motion, np.arange(steps) * dt, configurations, velocities, errors, resolved, limit_samples)
-
-
-@dataclass
-class PinkTruth:
-    """Identifiable tasks of a pink motion, overall and per constant stack (between switches)."""
-
-    tasks: list[str]
-    gains: dict[str, float]  # moving tasks with a fixed target (exponential behaviour) only
-    targets: dict[str, list[float]]
-    segments: list[list[str]] = field(default_factory=list)  # one per constant stack when there are switches
-    checks: list[IdentifiabilityCheck] = field(default_factory=list)
-
-
-def pink_truth(run: PinkRun, pool: TaskPool, tolerance_rad: float = IDENTIFIABILITY_TOLERANCE_RAD) -> PinkTruth:
-    """The identifiable set of ``run``: re-simulate without each task (every other resolved target unchanged)
-    and keep the tasks whose removal moves an actuated joint by ``tolerance_rad``; per segment, the active
-    identifiable tasks whose removal changes the motion inside that segment by ``tolerance_rad``."""
-    root = pool.robot.root_nq
-    motion = run.motion
-    dt = 1.0 / motion.rate_hz
-    bounds = [0.0, *motion.switch_times_s, float("inf")]
-    changes: dict[str, np.ndarray] = {}
-    checks = []
-    for name in motion.task_names:
-        other = simulate_pink(motion.without(name), pool, run.configurations[0], run.resolved, check_limits=False)
-        changes[name] = np.max(np.abs(other.configurations[:, root:] - run.configurations[:, root:]), axis=1)
-        change = float(changes[name].max())
-        checks.append(IdentifiabilityCheck(name, change, change >= tolerance_rad))
-    tasks = [c.task for c in checks if c.identifiable]
-    segments = []
-    if len(bounds) > 2:
-        for start, stop in zip(bounds[:-1], bounds[1:]):
-            inside = (run.times_s >= start - 1e-9) & (run.times_s < stop - 1e-9)
-            segment = []
-            for spec in motion.tasks:
-                alive = any(spec.active(t, dt) for t in run.times_s[inside])
-                if alive and spec.name in tasks and changes[spec.name][inside].max(initial=0.0) >= tolerance_rad:
-                    segment.append(spec.name)
-            segments.append(segment)
-    gains = {s.name: s.spec.gain for s in motion.tasks if s.name in tasks and not s.spec.hold and s.min_jerk_s is None}
-    targets = {name: list(r.target) for name, r in run.resolved.items()}
-    return PinkTruth(tasks, gains, targets, segments, checks)
-
-
-# ----------------------------------------------------------------------------------------- random motions
-
-
-@dataclass(frozen=True)
-class PinkMotionOptions:
-    """What random pink motions look like (every field is a JSON-able benchmark parameter)."""
-
-    posture_cost: float | None = None
-    posture_gain: float = DEFAULT_POSTURE_GAIN
-    configuration_limit: bool = False
-    velocity_limit_scale: float | None = None
-    min_limit_share: float = 0.0  # redraw until a bound is active on at least this share of the samples
-    min_jerk: bool = False  # every moving task follows a min-jerk reference
-    switch: bool = False  # one task enters or leaves the stack mid-motion
-    rate_hz: float = DEFAULT_RATE_HZ
-    min_tasks: int = 2
-    max_tasks: int = 5
-    hold_probability: float = 0.3
-    convergence: float = 0.05
-    max_attempts: int = 50
-
-
-def _draw_motion(rng: np.random.Generator, pool: TaskPool, options: PinkMotionOptions, name: str) -> PinkMotion:
-    specs = random_task_specs(rng, pool, options.min_tasks, options.max_tasks, options.hold_probability)
-    costs = rng.uniform(*COST_RANGE, size=len(specs))
-    moving = [s.gain for s in specs if not s.hold] or [min(s.gain for s in specs)]  # all-hold draws are redrawn
-    settle = float(np.clip(3.5 / min(moving), 2.0, 7.0))  # ~97 % convergence of the slowest task
-    tasks = []
-    mj_durations = rng.uniform(0.8, 2.0, size=len(specs))
-    for spec, cost, mj in zip(specs, costs, mj_durations):
-        min_jerk_s = round(float(mj), 3) if options.min_jerk and not spec.hold else None
-        tasks.append(PinkTaskSpec(spec, round(float(cost), 3), min_jerk_s=min_jerk_s))
-    duration = settle + (max(t.min_jerk_s or 0.0 for t in tasks) if options.min_jerk else 0.0)
-    if options.switch:
-        switch_at = round(float(rng.uniform(0.8, 1.5)), 3)
-        k = int(rng.integers(len(tasks)))
-        if bool(rng.random() < 0.5) or tasks[k].spec.hold:  # enters mid-motion, the stack settles before
-            tasks[k] = replace(tasks[k], start_s=switch_at)
-            duration = switch_at + settle + (tasks[k].min_jerk_s or 0.0)
-        else:  # leaves mid-motion, while the others still move
-            tasks[k] = replace(tasks[k], stop_s=switch_at)
-            duration = max(duration, switch_at + 1.0)
-    return PinkMotion(
-        tasks=tuple(tasks),
-        duration_s=round(duration, 3),
-        rate_hz=options.rate_hz,
-        posture_cost=options.posture_cost,
-        posture_gain=options.posture_gain,
-        configuration_limit=options.configuration_limit,
-        velocity_limit_scale=options.velocity_limit_scale,
-        name=name,
-    )
-
-
-def random_pink_motion(rng: np.random.Generator, pool: TaskPool, options: PinkMotionOptions = PinkMotionOptions(),
-                       name: str = "pink") -> PinkRun:
-    """A random pink motion of the pool's tasks (drawn as :func:`sot_sim.scenarios.random_task_specs`, QP
-    weights uniform in :data:`COST_RANGE`), simulated. Draws that pink cannot solve, that leave the joint
-    limits (when not enforced), whose moving tasks do not converge, or on which a bound is active on fewer
-    than ``min_limit_share`` of the samples are redrawn."""
-    for _ in range(options.max_attempts):
-        motion = _draw_motion(rng, pool, options, name)
-        if all(t.spec.hold for t in motion.tasks):
-            continue
-        try:
-            run = simulate_pink(motion, pool)
-        except (SolverError, ConfigError):
-            continue
-        if run.limit_samples < options.min_limit_share * run.times_s.size:
-            continue
-        if run.converged(options.convergence):
-            return run
-    msg = f"random_pink_motion: no feasible motion found in {options.max_attempts} attempts"
-    raise SolverError(msg)
-
-
-def motion_to_dict(motion: PinkMotion) -> dict[str, Any]:
-    """A JSON-able description of ``motion`` (for bags and reports)."""
-    return {
-        "name": motion.name,
-        "duration_s": motion.duration_s,
-        "rate_hz": motion.rate_hz,
-        "posture_cost": motion.posture_cost,
-        "posture_gain": motion.posture_gain,
-        "configuration_limit": motion.configuration_limit,
-        "velocity_limit_scale": motion.velocity_limit_scale,
-        "tasks": [
-            {"task": t.name, "gain": t.spec.gain, "cost": t.cost, "target": t.spec.target.to_dict(), "start_s": t.start_s,
-             "stop_s": t.stop_s, "min_jerk_s": t.min_jerk_s, "hold": t.spec.target.kind is TargetKind.HOLD}
-            for t in motion.tasks
-        ],
-    }
+        limit_samples += _at_limit(pool.robot, q, v, motion)
+        q = pin.integrate(model, q, v * controller.dt)
+    return PinkRun(motion, np.arange(steps) * controller.dt, configurations, velocities, errors, controller.resolved, limit_samples)
