@@ -71,6 +71,17 @@ FAMILIES: dict[str, str] = {
     "paper": "task_recognition.bench.scenario_families:PAPER",
     "random": "task_recognition.bench.scenario_families:RANDOM",
     "mocap": "task_recognition.bench.scenario_families:MOCAP",
+    "pink": "task_recognition.bench.controller_families:PINK",
+    "pink+posture": "task_recognition.bench.controller_families:PINK_POSTURE",
+    "pink+limits": "task_recognition.bench.controller_families:PINK_LIMITS",
+    "min-jerk": "task_recognition.bench.controller_families:MIN_JERK",
+    "switch": "task_recognition.bench.controller_families:SWITCH",
+    "100hz": "task_recognition.bench.controller_families:PINK_100HZ",
+    "1khz": "task_recognition.bench.controller_families:PINK_1KHZ",
+    "quantised": "task_recognition.bench.controller_families:QUANTISED",
+    "sot_sim+posture": "task_recognition.bench.controller_families:SOT_POSTURE",
+    "sot_sim+limits": "task_recognition.bench.controller_families:SOT_LIMITS",
+    "sot_sim-1khz-control": "task_recognition.bench.controller_families:SOT_1KHZ_CONTROL",
 }
 
 
