@@ -121,14 +121,15 @@ def test_bad_physics_settings_are_one_line_errors(tmp_path: Path, config_dir: Pa
 
 
 def test_random_standing_stacks_hold_both_feet(pool) -> None:
-    """Random standing stacks always stack two_feet, so the commanded right sole stays where it is (< 0.1 mm)."""
+    """Random standing stacks always stack two_feet and com, so the commanded right sole stays where it is
+    (< 0.1 mm)."""
     from task_recognition.configuration import Configuration
 
     from sot_sim.physics import random_standing_stack
 
     for k in range(2):
         run = random_standing_stack(np.random.default_rng([0, k]), pool)
-        assert "two_feet" in run.scenario.task_names
+        assert {"two_feet", "com"} <= set(run.scenario.task_names)
         frame = pool.robot.frame_id("right_sole_link")
         first, last = (Configuration(pool.robot, run.result.configurations[i]).frame_placement(frame) for i in (0, -1))
         assert np.linalg.norm(last.translation - first.translation) < 1e-4

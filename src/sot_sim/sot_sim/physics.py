@@ -529,27 +529,33 @@ class PhysicsSimulator:
                           source=f"physics scenario {run.scenario.id}")
 
 
-_SIMULATORS: dict[tuple[int, str], tuple[RobotModel, PhysicsSimulator]] = {}
+_SIMULATORS: dict[tuple, PhysicsSimulator] = {}
+_SIMULATORS_KEPT = 4
 
 
 def physics_simulator(robot: RobotModel, setup_path: str | Path | None = None) -> PhysicsSimulator:
-    """A :class:`PhysicsSimulator` for ``robot``, compiled once per process, robot model and setup file."""
+    """A :class:`PhysicsSimulator` for ``robot``, compiled once per process for each robot description (URDF,
+    reference posture, locked joints) and setup file: robots loaded again from the same files share it."""
     path = str(setup_path if setup_path is not None else config_file("physics.yaml", "sot_sim"))
-    key = (id(robot), path)
-    entry = _SIMULATORS.get(key)
-    if entry is None or entry[0] is not robot:
-        entry = (robot, PhysicsSimulator(robot, load_physics_setup(path)))
-        _SIMULATORS[key] = entry
-    return entry[1]
+    key = (path, robot.source, tuple(robot.actuated_joints), robot.q_reference.tobytes(), tuple(robot.locked_joints))
+    if key not in _SIMULATORS:
+        if len(_SIMULATORS) >= _SIMULATORS_KEPT:
+            del _SIMULATORS[next(iter(_SIMULATORS))]
+        _SIMULATORS[key] = PhysicsSimulator(robot, load_physics_setup(path))
+    return _SIMULATORS[key]
+
+
+STANDING_TASKS = ("two_feet", "com")  # what a standing robot's controller always runs (as every paper motion)
 
 
 def random_standing_stack(rng: np.random.Generator, pool, scenario_id: str = "random", **kwargs: Any) -> "ScenarioRun":
-    """A random stack of :func:`sot_sim.scenarios.random_stack` (``kwargs`` passed on) that keeps both feet on the
-    floor: draws without ``two_feet`` are redrawn, since the kinematic stack then moves the right foot freely (up
-    to 30 cm), which a robot standing on the floor cannot track."""
+    """A random stack of :func:`sot_sim.scenarios.random_stack` (``kwargs`` passed on) that a robot standing on
+    the floor can execute: draws without :data:`STANDING_TASKS` are redrawn. Without ``two_feet`` the kinematic
+    stack moves the right foot freely (up to 30 cm); without ``com`` nothing keeps the CoM over the feet: of
+    such stacks about a third fall under nominal servos and the others rock on their soles by up to ~1 cm."""
     from .scenarios import random_stack
 
-    return random_stack(rng, pool, scenario_id=scenario_id, required_tasks=("two_feet",), **kwargs)
+    return random_stack(rng, pool, scenario_id=scenario_id, required_tasks=STANDING_TASKS, **kwargs)
 
 
 def track_scenario(run: "ScenarioRun", robot: RobotModel, servos: ServoSettings | str = "nominal",

@@ -49,6 +49,7 @@ class Case:
     excluded: str | None = None
     switch_times_s: list[float] = field(default_factory=list)
     truth_segments: list[list[str]] = field(default_factory=list)
+    info: dict[str, float] = field(default_factory=dict)
 
 
 def evaluate(spec: MotionSpec, methods: tuple[str, ...], pool_file: str) -> Case:
@@ -62,7 +63,8 @@ def evaluate(spec: MotionSpec, methods: tuple[str, ...], pool_file: str) -> Case
     motion = family.build(spec, pool)
     case = Case(motion.name, list(motion.truth), dict(motion.truth_gains), dict(motion.truth_targets),
                 family=spec.family, section=spec.params.get("section", family.description), excluded=motion.excluded,
-                switch_times_s=list(motion.switch_times_s), truth_segments=[list(s) for s in motion.truth_segments])
+                switch_times_s=list(motion.switch_times_s), truth_segments=[list(s) for s in motion.truth_segments],
+                info=dict(motion.info))
     if motion.excluded is None:
         for method in methods:
             result = recognize(motion.trajectory, pool, RecognitionOptions(method=Method(method)))
@@ -191,6 +193,10 @@ def _format_section(section: dict) -> list[str]:
             share = "–" if sw["share"] is None else f"{100 * sw['share']:.1f} %"
             lines.append(f"| {method} | {sw['found']}/{sw['switches']} ({share}) |")
         lines.append("")
+    if section.get("measurements"):
+        lines.append("measured on the scored motions (median / max): "
+                     + "; ".join(f"{key} {m['median']:.3g} / {m['max']:.3g}" for key, m in section["measurements"].items()))
+        lines.append("")
     if section["excluded"]:
         reasons: dict[str, list[str]] = {}
         for item in section["excluded"]:
@@ -217,6 +223,9 @@ def report_sections(cases: list[Case], methods: list[str], pool: TaskPool) -> li
             "excluded": [{"case": c.name, "reason": c.excluded} for c in members if c.excluded is not None],
             "methods": {m: summarise(scored, Method(m), pool) for m in methods} if scored else {},
             "switch_detection": {m: switches_found(with_switches, m) for m in methods} if with_switches else None,
+            "measurements": {key: {"median": float(np.median([c.info[key] for c in scored])),
+                                   "max": float(np.max([c.info[key] for c in scored]))}
+                             for key in (scored[0].info if scored else {}) if all(key in c.info for c in scored)},
         })
     return sections
 

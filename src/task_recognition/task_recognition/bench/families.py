@@ -12,6 +12,9 @@ Adding a family: write an object with ``name``, ``description``, ``specs(count, 
 * ``"section"`` (str): the report groups motions by it (default: the family's ``description``); e.g. the
   mocap family has one section per noise level and motion source.
 
+``BenchMotion.info`` (optional) holds per-motion measurements (e.g. the physics tracking error); the report
+gives their median and max over each section's scored motions.
+
 A family whose motions contain stack switches fills ``BenchMotion.switch_times_s`` (and ``truth_segments``):
 the report then gives the share of true switch times found within :data:`SWITCH_TOLERANCE_S` by a segment
 boundary of the result. A motion that is not a fair test (the simulated robot fell, the physics diverged)
@@ -53,6 +56,7 @@ class BenchMotion:
     excluded: str | None = None  # e.g. "fell": counted, not scored
     switch_times_s: list[float] = field(default_factory=list)  # true stack switches (from first sample)
     truth_segments: list[list[str]] = field(default_factory=list)  # truth per constant stack, if switches
+    info: dict[str, float] = field(default_factory=dict)  # per-motion measurements (e.g. physics tracking RMS)
 
 
 class Family(Protocol):
@@ -82,6 +86,10 @@ FAMILIES: dict[str, str] = {
     "sot_sim+posture": "task_recognition.bench.controller_families:SOT_POSTURE",
     "sot_sim+limits": "task_recognition.bench.controller_families:SOT_LIMITS",
     "sot_sim-1khz-control": "task_recognition.bench.controller_families:SOT_1KHZ_CONTROL",
+    "physics": "task_recognition.bench.physics_family:PHYSICS",
+    "physics-nominal": "task_recognition.bench.physics_family:PHYSICS_NOMINAL",
+    "physics-soft": "task_recognition.bench.physics_family:PHYSICS_SOFT",
+    "physics-stiff": "task_recognition.bench.physics_family:PHYSICS_STIFF",
 }
 
 

@@ -39,7 +39,7 @@ def _scenarios():
     return load_scenarios(config_file("scenarios.yaml"))
 
 
-def _motion(name: str, run, pool: TaskPool, scenarios) -> BenchMotion:
+def identifiable_motion(name: str, run, pool: TaskPool, scenarios) -> BenchMotion:
     """The noiseless trajectory of ``run`` with its identifiable truth."""
     from sot_sim.scenarios import identifiable_tasks
 
@@ -67,7 +67,7 @@ class PaperMotions:
 
         scenarios = _scenarios()
         run = simulate_scenario(scenarios[spec.params["scenario"]], pool, scenarios)
-        return run, _motion(spec.name, run, pool, scenarios)
+        return run, identifiable_motion(spec.name, run, pool, scenarios)
 
     def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion:
         return self.simulate(spec, pool)[1]
@@ -110,7 +110,7 @@ class RandomStacks:
         rng = np.random.default_rng()
         rng.bit_generator.state = spec.params["rng_state"]
         run = random_stack(rng, pool, scenario_id=f"r{spec.params['index']:03d}", max_attempts=1)
-        return run, _motion(spec.name, run, pool, None)
+        return run, identifiable_motion(spec.name, run, pool, None)
 
     def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion:
         return self.simulate(spec, pool)[1]

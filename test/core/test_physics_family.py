@@ -1,0 +1,42 @@
+"""The physics benchmark family: stacks of the pool tracked in MuJoCo, with their kinematic truth."""
+
+from __future__ import annotations
+
+from test_bench_families import _result
+
+from task_recognition.bench.accuracy import Case, format_report, report_sections
+from task_recognition.bench.families import load_family
+
+
+def test_physics_specs_cover_every_servo_setting_in_its_own_section():
+    """``physics`` = the nine paper motions and ``count`` random standing stacks for each servo setting, one
+    report section per setting; ``physics-soft`` has the soft one only."""
+    specs = load_family("physics").specs(3, 1)
+    sections = {s.params["section"] for s in specs}
+    assert len(specs) == 3 * (9 + 3) and len(sections) == 3
+    assert {s.params["servos"] for s in specs} == {"nominal", "soft", "stiff"} and {s.seed for s in specs} == {1}
+    soft = load_family("physics-soft").specs(0, 0)
+    assert len(soft) == 9 and {s.params["servos"] for s in soft} == {"soft"}
+
+
+def test_a_paper_motion_is_the_tracked_motion_with_the_kinematic_truth(pool):
+    """Motion 2a: the truth is the stack's identifiable set; the recognizer gets the measured motion (base poses,
+    ≥ 1 mrad RMS away from the commanded joints), with its tracking and sole figures in ``info``."""
+    family = load_family("physics-nominal")
+    spec = next(s for s in family.specs(0, 0) if s.params["scenario"] == "2a")
+    motion = family.build(spec, pool)
+    assert motion.truth == ["right_grab", "com", "two_feet"] and motion.excluded is None
+    assert motion.trajectory.base_poses is not None
+    assert 1e-3 < motion.info["tracking_rms_rad"] < 0.02
+    assert motion.info["left_sole_mm"] < 2.0 and motion.info["left_sole_deg"] < 1.0
+    assert set(motion.info) == {"tracking_rms_rad", "left_sole_mm", "left_sole_deg", "torque_saturation_share"}
+
+
+def test_report_summarises_per_motion_measurements_over_the_scored_motions(pool):
+    """``info`` values are reported as median / max over a section's scored motions (a fallen one is left out)."""
+    cases = [Case(f"m{k}", ["com"], {}, {}, {"robust": _result(["com"])}, family="f", section="f", info={"rms": v})
+             for k, v in enumerate((1.0, 2.0, 6.0))]
+    cases.append(Case("m3", ["com"], {}, {}, {}, family="f", section="f", excluded="fell", info={"rms": 100.0}))
+    section = report_sections(cases, ["robust"], pool)[0]
+    assert section["measurements"] == {"rms": {"median": 2.0, "max": 6.0}}
+    assert "measured on the scored motions (median / max): rms 2 / 6" in format_report({"sections": [section], "elapsed_s": 0.0})
