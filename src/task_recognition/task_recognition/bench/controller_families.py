@@ -32,7 +32,7 @@ from task_recognition.stack import JointLimitMode
 from ..errors import SolverError
 from ..pool import TaskPool
 from .families import BenchMotion, MotionSpec
-from .scenario_families import _motion
+from .scenario_families import identifiable_motion
 
 POSTURE_COST_RANGE = (1e-3, 1e-1)  # QP weight of the posture task (the pool's tasks weigh 1-10)
 POSTURE_GAIN_RANGE = (0.5, 2.0)  # [1/s]
@@ -116,7 +116,7 @@ class SotSimFamily:
         if self.random_posture:
             options["posture_gain"] = round(float(rng.uniform(*POSTURE_GAIN_RANGE)), 3)
         run = random_stack(rng, pool, scenario_id=f"r{index:03d}", **options)
-        return _motion(spec.name, run, pool, None)
+        return identifiable_motion(spec.name, run, pool, None)
 
 
 SOT_POSTURE = SotSimFamily("sot_sim+posture", "sot_sim stack + lowest-priority posture level", random_posture=True)
