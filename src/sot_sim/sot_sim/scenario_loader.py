@@ -123,60 +123,66 @@ def load_scenarios(path: str | Path, pool_names: list[str] | None = None) -> Sce
     if not isinstance(defaults, dict):
         msg = f"{src}: 'defaults' must be a mapping"
         raise ConfigError(msg)
-    duration = _positive(defaults.get("duration_s", DEFAULT_DURATION_S), f"{src} defaults.duration_s")
-    rate = _positive(defaults.get("rate_hz", DEFAULT_RATE_HZ), f"{src} defaults.rate_hz")
-    hold_gain = _positive(defaults.get("hold_gain", DEFAULT_HOLD_GAIN), f"{src} defaults.hold_gain")
-    controller = _controller_options(defaults, f"{src} defaults", {})
+    file_defaults = {
+        "duration_s": _positive(defaults.get("duration_s", DEFAULT_DURATION_S), f"{src} defaults.duration_s"),
+        "rate_hz": _positive(defaults.get("rate_hz", DEFAULT_RATE_HZ), f"{src} defaults.rate_hz"),
+        "hold_gain": _positive(defaults.get("hold_gain", DEFAULT_HOLD_GAIN), f"{src} defaults.hold_gain"),
+        "controller": _controller_options(defaults, f"{src} defaults", {}),
+    }
     entries = require(doc, "scenarios", src)
     if not isinstance(entries, dict) or not entries:
         msg = f"{src}: 'scenarios' must be a non-empty mapping of id -> scenario"
         raise ConfigError(msg)
-    scenarios: dict[str, Scenario] = {}
-    for raw_id, entry in entries.items():
-        sid = str(raw_id)
-        where = f"{src} scenario {sid!r}"
-        if not isinstance(entry, dict):
-            msg = f"{where}: must be a mapping"
-            raise ConfigError(msg)
-        levels = require(entry, "stack", where)
-        if not isinstance(levels, list) or not levels:
-            msg = f"{where}: 'stack' must be a non-empty list"
-            raise ConfigError(msg)
-        specs = []
-        for i, level in enumerate(levels):
-            lwhere = f"{where} stack[{i}]"
-            if not isinstance(level, dict):
-                msg = f"{lwhere}: must be a mapping with task, gain, target"
-                raise ConfigError(msg)
-            name = str(require(level, "task", lwhere))
-            lwhere = f"{where} task {name!r}"
-            if name not in pool_names:
-                msg = f"{lwhere}: not in the task pool {pool_file} (has: {', '.join(pool_names)})"
-                raise ConfigError(msg)
-            target = _parse_target(require(level, "target", lwhere), f"{lwhere} target")
-            if "gain" in level:
-                gain = _positive(level["gain"], f"{lwhere} gain")
-            elif target.kind is TargetKind.HOLD:
-                gain = hold_gain
-            else:
-                msg = f"{lwhere}: missing key 'gain' (only hold tasks may omit it)"
-                raise ConfigError(msg)
-            specs.append(TaskSpec(name, gain, target))
-        names = [s.task for s in specs]
-        if len(set(names)) != len(names):
-            msg = f"{where}: a task appears twice in the stack ({names})"
-            raise ConfigError(msg)
-        scenarios[sid] = Scenario(
-            id=sid,
-            stack=tuple(specs),
-            duration_s=_positive(entry.get("duration_s", duration), f"{where} duration_s"),
-            rate_hz=_positive(entry.get("rate_hz", rate), f"{where} rate_hz"),
-            description=str(entry.get("description", "")).strip(),
-            source=src,
-            **_controller_options(entry, where, controller),
-        )
+    scenarios = {str(sid): _parse_scenario(str(sid), entry, src, pool_file, pool_names, file_defaults)
+                 for sid, entry in entries.items()}
     _check_references(scenarios, src)
     return ScenarioSet(scenarios=scenarios, pool_file=pool_file, source=src)
+
+
+def _parse_scenario(sid: str, entry: Any, src: str, pool_file: Path, pool_names: list[str], defaults: dict[str, Any]) -> Scenario:
+    where = f"{src} scenario {sid!r}"
+    if not isinstance(entry, dict):
+        msg = f"{where}: must be a mapping"
+        raise ConfigError(msg)
+    levels = require(entry, "stack", where)
+    if not isinstance(levels, list) or not levels:
+        msg = f"{where}: 'stack' must be a non-empty list"
+        raise ConfigError(msg)
+    specs = [_parse_level(i, level, where, pool_file, pool_names, defaults["hold_gain"]) for i, level in enumerate(levels)]
+    names = [s.task for s in specs]
+    if len(set(names)) != len(names):
+        msg = f"{where}: a task appears twice in the stack ({names})"
+        raise ConfigError(msg)
+    return Scenario(
+        id=sid,
+        stack=tuple(specs),
+        duration_s=_positive(entry.get("duration_s", defaults["duration_s"]), f"{where} duration_s"),
+        rate_hz=_positive(entry.get("rate_hz", defaults["rate_hz"]), f"{where} rate_hz"),
+        description=str(entry.get("description", "")).strip(),
+        source=src,
+        **_controller_options(entry, where, defaults["controller"]),
+    )
+
+
+def _parse_level(i: int, level: Any, where: str, pool_file: Path, pool_names: list[str], hold_gain: float) -> TaskSpec:
+    lwhere = f"{where} stack[{i}]"
+    if not isinstance(level, dict):
+        msg = f"{lwhere}: must be a mapping with task, gain, target"
+        raise ConfigError(msg)
+    name = str(require(level, "task", lwhere))
+    lwhere = f"{where} task {name!r}"
+    if name not in pool_names:
+        msg = f"{lwhere}: not in the task pool {pool_file} (has: {', '.join(pool_names)})"
+        raise ConfigError(msg)
+    target = _parse_target(require(level, "target", lwhere), f"{lwhere} target")
+    if "gain" in level:
+        gain = _positive(level["gain"], f"{lwhere} gain")
+    elif target.kind is TargetKind.HOLD:
+        gain = hold_gain
+    else:
+        msg = f"{lwhere}: missing key 'gain' (only hold tasks may omit it)"
+        raise ConfigError(msg)
+    return TaskSpec(name, gain, target)
 
 
 def _check_references(scenarios: dict[str, Scenario], src: str) -> None:
