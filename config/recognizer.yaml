@@ -18,3 +18,4 @@
     min_motion_samples: 20         # shorter motions are refused (one line + /diagnostics WARN)
     auto_analyze: true
     use_base_pose: true            # match base_pose to joint_states by stamp (else: from the support foot)
+    markers_frame: world           # frame_id of ~/markers (the detected targets for RViz / Foxglove)

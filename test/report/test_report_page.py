@@ -101,7 +101,7 @@ def _commands(pool, n_frames: int) -> list[dict]:
     times = np.linspace(0.0, 2.0, n_frames)
     result = _result([DetectedTask("right_grab", 1, 0.0, 2.0, [0.35, -0.25, 0.95])])
     tracks = [MarkerTrack("result", 0.0, 2.0, [result_markers(result, pool, c)[1] for c in confs])]
-    return [umsgpack.unpackb(c) for c in record_scene(pool.robot, times, qs, tracks, np.array([0.0, 0.0, 0.8]))]
+    return [umsgpack.unpackb(c) for c in record_scene(pool.robot, times, qs, tracks, np.array([0.0, 0.0, 0.8]), 2.5)]
 
 
 def test_scene_sends_each_mesh_once_whatever_the_number_of_frames(pool):

@@ -38,7 +38,7 @@ from .trajectory import JointTrajectory, to_configurations
 
 CSS = """
 body { margin: 0; font: 14px/1.4 system-ui, sans-serif; display: flex; overflow: hidden; color: #222; }
-#left { position: relative; width: 55vw; height: 100vh; }
+#left { position: relative; width: 50vw; height: 100vh; }
 #meshcat-pane { width: 100%; height: 100vh; overflow: hidden; }
 #controls { position: absolute; left: 12px; right: 12px; bottom: 12px; display: flex; gap: 10px; align-items: center;
   background: rgba(255,255,255,0.85); border-radius: 6px; padding: 6px 10px; }
@@ -48,14 +48,14 @@ body { margin: 0; font: 14px/1.4 system-ui, sans-serif; display: flex; overflow:
   padding: 6px 10px; }
 .swatch { display: inline-block; width: 0.9em; height: 0.9em; border-radius: 50%; margin-right: 0.4em;
   vertical-align: -0.1em; }
-#right { width: 45vw; height: 100vh; overflow-y: auto; padding: 0 18px; box-sizing: border-box; }
+#right { width: 50vw; height: 100vh; overflow-y: auto; padding: 0 18px; box-sizing: border-box; }
 table { border-collapse: collapse; margin: 6px 0 14px; }
 td, th { border-bottom: 1px solid #ddd; padding: 3px 8px; text-align: left; vertical-align: top; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 .verdict { padding: 6px 10px; border-radius: 6px; margin: 10px 0; }
 .ok { background: #e6f4ea; } .bad { background: #fde7e9; } .warn { background: #fff4ce; }
 figure { margin: 8px 0 16px; } figure img { max-width: 100%; }
-code { font-size: 12px; }
+code { font-size: 12px; } td.target code { white-space: nowrap; font-size: 11px; }
 """
 
 SCRIPT = """
@@ -137,14 +137,33 @@ def _marker_tracks(result: RecognitionResult, pool: TaskPool, confs: list[Config
     return tracks
 
 
+def _framing(conf: Configuration, tracks: list[MarkerTrack]) -> tuple[np.ndarray, float]:
+    """Where the camera looks (the middle of the robot's CoM and every marker) and from how far (so that they
+    all fit in the view)."""
+    points = np.array([conf.com(), *(track.frames[0].position for track in tracks)])
+    low, high = points.min(axis=0), points.max(axis=0)
+    centre = (low + high) / 2.0
+    return np.array([centre[0], centre[1], 0.75 * conf.com()[2]]), 0.9 + 1.0 * float(np.max(high - low))
+
+
 def _fmt(value: float | None, digits: int = 3) -> str:
     return "—" if value is None else f"{value:.{digits}g}"
 
 
-def _target_text(task: DetectedTask) -> str:
-    values = task.gazed_point if task.gazed_point is not None else task.target
-    prefix = "gazed point " if task.gazed_point is not None else ""
-    return prefix + "[" + ", ".join(f"{v:.3f}" for v in values) + "]"
+def _target_html(task: DetectedTask) -> str:
+    """The target, one line per part: a position [m], a quaternion (x, y, z, w), the gazed point [m]."""
+    def vector(values) -> str:
+        return "[" + ", ".join(f"{v:.3f}" for v in values) + "]"
+
+    if task.gazed_point is not None:
+        lines = [f"gazed point {vector(task.gazed_point)}"]
+    elif len(task.target) == 7:
+        lines = [f"p {vector(task.target[:3])}", f"q {vector(task.target[3:])}"]
+    elif len(task.target) == 4:
+        lines = [f"q {vector(task.target)}"]
+    else:
+        lines = [vector(task.target)]
+    return "<br>".join(f"<code>{html.escape(line)}</code>" for line in lines)
 
 
 def _tasks_table(tasks: list[DetectedTask], colours: dict) -> str:
@@ -155,7 +174,7 @@ def _tasks_table(tasks: list[DetectedTask], colours: dict) -> str:
             "<tr>"
             f"<td class=num>{task.order}</td><td>{swatch}{html.escape(task.name)}</td>"
             f"<td class=num>{'hold' if task.hold or task.gain is None else _fmt(task.gain, 4)}</td>"
-            f"<td><code>{html.escape(_target_text(task))}</code></td>"
+            f"<td class=target>{_target_html(task)}</td>"
             f"<td class=num>{'—' if task.share is None else f'{100 * task.share:.1f} %'}</td>"
             f"<td>{html.escape(', '.join(task.subsumes)) or '—'}</td>"
             f"<td class=num>{_fmt(task.score)}</td>"
@@ -202,9 +221,8 @@ def render_report(
     frames = animation_frames(times)
     confs = [Configuration(robot, qs[k]) for k in frames]
     tracks = _marker_tracks(result, pool, confs, times[frames])
-    com = confs[0].com()
-    camera_target = np.array([com[0], com[1], 0.9 * com[2]])  # orbit around the robot's centre of mass
-    commands = record_scene(robot, times[frames], qs[frames], tracks, camera_target)
+    camera_target, camera_distance = _framing(confs[0], tracks)
+    commands = record_scene(robot, times[frames], qs[frames], tracks, camera_target, camera_distance)
     scene_json = json.dumps([base64.b64encode(c).decode("ascii") for c in commands])
     duration = float(times[frames][-1])
 

@@ -69,7 +69,8 @@ def fit_figure(fit: CandidateFit, colour: tuple[float, float, float]):
         line = ax.plot(fit.times_s, fit.observed[:, j], label=f"ê̇[{j}]")[0]
         ax.plot(fit.times_s, fit.fitted[:, j], "--", color=line.get_color())
     status = "detected" if fit.selected else "rejected"
-    ax.set_title(f"{fit.name}: {status}, r = {fit.score:.3g} (solid: observed, dashed: model)", color=colour if fit.selected else "black")
+    ax.set_title(f"{fit.name}: {status}, r = {fit.score:.3g}\nsolid: observed, dashed: exponential model (eq. 8)",
+                 color=colour if fit.selected else "black", fontsize=10)
     for spine in ax.spines.values():
         spine.set_edgecolor(colour if fit.selected else "0.6")
         spine.set_linewidth(2.0 if fit.selected else 0.8)

@@ -32,7 +32,7 @@ POSITION_TOLERANCE = 5e-4  # [m] keyframe reduction of positions and scales
 QUATERNION_TOLERANCE = 5e-4  # keyframe reduction of quaternion components (~0.06°)
 ROBOT_NODE = "robot"
 MARKERS_NODE = "markers"
-CAMERA_OFFSET = np.array([2.3, 1.35, 0.3])  # [m] from the point looked at, world frame
+CAMERA_DIRECTION = np.array([0.85, 0.5, 0.13]) / np.linalg.norm([0.85, 0.5, 0.13])  # in front, to the left, above
 ROBOT_OPACITY = 0.6  # the robot is drawn see-through: targets inside it (the CoM) stay visible
 
 
@@ -178,11 +178,13 @@ def record_scene(
     configurations: np.ndarray,
     marker_tracks: list[MarkerTrack],
     camera_target: np.ndarray,
+    camera_distance: float,
 ) -> list[bytes]:
     """The packed meshcat commands of the whole scene: robot meshes, markers, camera, one animation.
 
     ``times_s`` (F,) are the animation frames' times from the first one [s], ``configurations`` (F, nq) the
-    robot at each; every :class:`MarkerTrack` has one marker per frame.
+    robot at each; every :class:`MarkerTrack` has one marker per frame. The camera looks at ``camera_target``
+    from ``camera_distance`` [m] in front of the robot, to its left, slightly above.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # meshcat's (unused) server imports zmq.eventloop
@@ -203,9 +205,9 @@ def record_scene(
         node = vis[MARKERS_NODE][track.group][track.frames[0].key]
         node["shape"].set_object(_marker_object(track.frames[0]))
         node.set_transform(_marker_matrix(track.frames[0]))
-    # camera: in front of the robot, to its left, slightly above (three.js coordinates are (x, z, -y) of the
-    # world's); the page points the orbit controls at ``camera_target`` (meshcat 0.3.2 has no such command)
-    eye = np.asarray(camera_target, dtype=float) + CAMERA_OFFSET
+    # three.js coordinates are (x, z, -y) of the world's; the page points the orbit controls at
+    # ``camera_target`` (meshcat 0.3.2 has no command for it)
+    eye = np.asarray(camera_target, dtype=float) + camera_distance * CAMERA_DIRECTION
     vis["/Cameras/default/rotated/<object>"].set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
 
     animation = Animation(default_framerate=1)  # key "frames" are times in seconds

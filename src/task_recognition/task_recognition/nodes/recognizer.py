@@ -13,6 +13,8 @@ Outputs (results reliable + transient_local):
   motion's last sample; level WARN when the result is flagged (not explained by the pool, or warnings);
 * ``~/report`` (``std_msgs/String``): the JSON report of ``task-recognition analyze --json`` plus the segment
   and the stream's counters;
+* ``~/markers`` (``visualization_msgs/MarkerArray``, frame ``markers_frame``): the detected targets drawn at
+  the motion's last sample (:mod:`task_recognition.nodes.markers`), replacing the previous result's;
 * ``/diagnostics`` (``DiagnosticArray``): WARN for each refused motion (too short, start missed, joints the
   pool needs missing) and for each flagged result; once a second the stream's counters (samples received,
   lost, late, incomplete), WARN while samples go missing.
@@ -34,6 +36,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from ..config import resolve_config_path
 from ..errors import ConfigError, TaskRecognitionError
@@ -45,6 +48,7 @@ from ..robot import RobotModel
 from ..segmentation import SegmentationParams
 from ..stream import MotionReady, MotionRefused, Notice, StreamParams, StreamSession
 from .conversions import OK, WARN, ns_to_stamp, result_caveat, result_flagged, result_to_diagnostics, status_array
+from .markers import result_marker_array
 from .parameters import ParamSpec, declare_parameters, help_text
 from .qos import LATCHED_QOS, stream_qos
 from .runner import run_node
@@ -85,6 +89,8 @@ SPECS = [
     ParamSpec("auto_analyze", bool, "analyse every motion when it ends (else only on ~/analyze)"),
     ParamSpec("use_base_pose", bool, "use the base placement on `base_pose` (else it is reconstructed from the "
               "support foot)", read_only=True),
+    ParamSpec("markers_frame", str, "frame_id of the ~/markers drawing of the detected targets (the world frame of "
+              "the joint states' base pose)"),
 ]
 SEGMENTATION_KEYS = ("speed_threshold", "settle_time_s", "speed_window_s", "pre_roll_s", "max_buffer_samples",
                      "min_motion_samples")
@@ -132,6 +138,7 @@ class RecognizerNode(Node):
         self.detected_pub = self.create_publisher(DiagnosticArray, "~/detected_tasks", LATCHED_QOS)
         self.report_pub = self.create_publisher(String, "~/report", LATCHED_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.markers_pub = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
         self.create_service(Trigger, "~/analyze", self._on_analyze)
         self.create_timer(POLL_PERIOD_S, self._on_poll)
         self.create_timer(STATS_PERIOD_S, self._report_stream)
@@ -217,6 +224,11 @@ class RecognizerNode(Node):
         report.update(segment=motion.segment.describe(), node=self.get_fully_qualified_name(),
                       analysis_time_s=analysis_time_s, analysis=self.analyses, stream=self.session.stats.as_dict())
         self.report_pub.publish(String(data=json.dumps(report)))
+        try:  # the detected targets drawn for RViz / Foxglove, replacing the previous result's
+            self.markers_pub.publish(result_marker_array(result, self.pool, motion.segment.trajectory,
+                                                         self.values["markers_frame"], stamp))
+        except TaskRecognitionError as err:
+            self.get_logger().error(f"markers of this result not published: {err}")
         if result_flagged(result):
             self._diagnose(WARN, "result", result_caveat(result), {"tasks": ",".join(result.names)}, stamp)
 
