@@ -49,23 +49,6 @@ class Sampling:
         """One encoder count [rad]."""
         return None if self.encoder_counts is None else 2.0 * np.pi / self.encoder_counts
 
-    @classmethod
-    def from_dict(cls, doc: dict, where: str = "sampling") -> "Sampling":
-        """From ``{"rate_hz", "encoder_counts", "jitter_s", "interpolation"}`` (all optional)."""
-        unknown = set(doc) - {"rate_hz", "encoder_counts", "jitter_s", "interpolation"}
-        if unknown:
-            msg = f"{where}: unknown keys {sorted(unknown)} (known: rate_hz, encoder_counts, jitter_s, interpolation)"
-            raise ConfigError(msg)
-        try:
-            interpolation = Interpolation(doc.get("interpolation", "linear"))
-        except ValueError:
-            msg = f"{where}: interpolation must be one of {[i.value for i in Interpolation]}, got {doc['interpolation']!r}"
-            raise ConfigError(msg) from None
-        rate = doc.get("rate_hz")
-        counts = doc.get("encoder_counts")
-        return cls(None if rate is None else float(rate), None if counts is None else int(counts),
-                   float(doc.get("jitter_s", 0.0)), interpolation)
-
 
 def _interpolate_base(base: np.ndarray, left: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Base placements (N, 7) on the SE(3) geodesic from sample ``left`` to ``left + 1`` at fractions ``u``."""
