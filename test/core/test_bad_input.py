@@ -23,6 +23,11 @@ T0_NS = 1_700_000_000_000_000_000
 
 @pytest.fixture(scope="module")
 def motion():
+    return paper_motion()
+
+
+def paper_motion():
+    """Motion 2b: (trajectory, ground truth, its most moving joint)."""
     trajectory = read_trajectory(SOURCE)
     truth = read_ground_truth(SOURCE)
     moving = trajectory.joint_names[int(np.argmax(np.ptp(trajectory.positions, axis=0)))]
@@ -213,13 +218,50 @@ def damage_at(source: Path, path: Path, fraction: float = 0.35) -> Path:
     return path
 
 
-def test_a_damaged_bag_is_refused_saying_what_is_missing_and_salvaged_on_request(tmp_path, motion, capsys):
-    """Zeroed at 35 %: the counts read fall short of metadata.yaml: refused, naming the topics and counts;
-    with --salvage the readable part is analysed and the warning says how much that was."""
+def test_a_damaged_bag_is_refused_and_salvaged_on_request_past_the_damaged_chunk(tmp_path, motion, capsys):
+    """Zeroed at 35 %: the chunk CRC fails, the bag is refused naming the damage; with --salvage the damaged chunk
+    is skipped, reading goes on after it, and the warnings say what was skipped and how much was read."""
     bag = damage_at(write_bag(tmp_path / "whole", motion), tmp_path / "damaged")
     code, _, err = analyze(capsys, str(bag))
-    assert_one_line(code, err, "damaged", "/joint_states", "of 601 messages", "--salvage")
+    assert_one_line(code, err, "checksum", "/joint_states", "--salvage")
     code, report, err = analyze(capsys, str(bag), "--salvage")
     assert code == 0, err
+    assert any("damaged chunk(s)" in w and "skipped" in w for w in report["warnings"]), report["warnings"]
     assert any("salvaged" in w and "of 601 messages" in w for w in report["warnings"]), report["warnings"]
-    assert report["samples"] < 300
+    assert 300 < report["samples"] < 600  # the chunks after the damaged one were read
+
+
+def test_a_bag_whose_metadata_counts_more_messages_than_it_holds_is_refused(tmp_path, motion, capsys):
+    """Messages lost without a CRC to tell (e.g. a bag cut and re-indexed): the counts against metadata.yaml."""
+    bag = write_bag(tmp_path / "bag", motion)
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("message_count: 601", "message_count: 700", 1))
+    code, _, err = analyze(capsys, str(bag))
+    assert_one_line(code, err, "damaged", "601 of 700 messages", "--salvage")
+
+
+def test_bags_are_written_with_crcs_qos_profiles_and_the_ros_distro(tmp_path, motion):
+    """Every chunk, the data section and the summary carry a CRC; ground truth is offered transient_local (so
+    `ros2 bag play` latches it), the streams volatile; metadata.yaml says jazzy."""
+    import yaml
+    from mcap.reader import make_reader
+    from mcap.records import Chunk, DataEnd, Footer
+    from mcap.stream_reader import StreamReader
+
+    bag = write_bag(tmp_path / "bag", motion)
+    with next(bag.glob("*.mcap")).open("rb") as stream:
+        records = []
+        for record in StreamReader(stream, emit_chunks=True).records:
+            records.append(record)
+            if isinstance(record, Footer):
+                break
+        assert make_reader(stream).get_summary() is not None
+    chunks = [r for r in records if isinstance(r, Chunk)]
+    assert len(chunks) >= 2 and all(c.uncompressed_crc != 0 for c in chunks)
+    assert next(r for r in records if isinstance(r, DataEnd)).data_section_crc != 0
+    assert next(r for r in records if isinstance(r, Footer)).summary_crc != 0
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["ros_distro"] == "jazzy"
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"] for t in info["topics_with_message_count"]}
+    assert qos["/ground_truth"][0]["durability"] == "transient_local"
+    assert qos["/joint_states"][0]["durability"] == "volatile" and qos["/joint_states"][0]["reliability"] == "reliable"

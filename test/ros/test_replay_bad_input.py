@@ -14,7 +14,7 @@ from ros_testing import listener, nodes, start_node
 REPLAY = "task_recognition.nodes.replay"
 REPO_ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO_ROOT / "test" / "core"))
-from test_bad_input import damage_at  # noqa: E402
+from test_bad_input import damage_at, paper_motion, write_bag  # noqa: E402
 
 
 def run_replay(ros_env: dict, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
@@ -24,11 +24,11 @@ def run_replay(ros_env: dict, *args: str, timeout: float = 60.0) -> subprocess.C
 
 def test_a_bag_damaged_at_35_percent_is_played_as_far_as_it_reads_then_exit_2_saying_what_is_missing(
         ros_env: dict, tmp_path: Path) -> None:
-    bag = damage_at(REPO_ROOT / "bags/paper/motion_2a", tmp_path / "damaged")
+    bag = damage_at(write_bag(tmp_path / "whole", paper_motion()), tmp_path / "damaged")
     done = run_replay(ros_env, str(bag), "--rate", "20", "--wait-subscribers", "0")
     assert done.returncode == 2, done.stderr
     text = done.stdout + done.stderr
-    assert "damaged" in text and "/joint_states: 21" in text and "of 601 messages" in text, text
+    assert "damaged" in text and "checksum" in text and "of 601 messages" in text, text
     assert "Traceback" not in text
 
 

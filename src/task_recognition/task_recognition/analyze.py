@@ -115,7 +115,7 @@ def main(argv: list[str]) -> int:
     options = RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms)
     trajectory = read_bag_trajectory(args.bag, pool, topic=args.topic, base_topic=args.base_topic, salvage=args.salvage)
     result = analyze_trajectory(trajectory, pool, options)
-    truth = read_ground_truth(args.bag)
+    truth = read_ground_truth(args.bag, salvage=args.salvage)
     if args.plot is not None:
         from .plots import write_plots
 

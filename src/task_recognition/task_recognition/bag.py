@@ -8,7 +8,11 @@ Topics (absolute names in bags):
 * any other topic through :meth:`BagWriter.write` (e.g. ``/mocap/bodies``, ``geometry_msgs/msg/PoseArray``).
 
 Sample times come from the header stamps, which are also the bag's record times, so that a bag written twice
-from the same data is byte-identical (mcap default; sqlite3 on request). Every failure to read or write is a
+from the same data is byte-identical (mcap default; sqlite3 on request). mcap files are written by the ``mcap``
+library with CRCs of every chunk, of the data section and of the summary (rosbags' own mcap writer leaves them
+0, so damage could not be detected), in chunks of :data:`CHUNK_SIZE` bytes; each topic records the QoS it is
+offered with (``offered_qos_profiles``: ``ground_truth`` transient_local, so that ``ros2 bag play`` latches it)
+and the metadata says ``ros_distro: jazzy``. Every failure to read or write is a
 one-line :class:`~task_recognition.errors.BagError` naming the bag and what is wrong.
 """
 
@@ -34,6 +38,8 @@ POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
 STRING_TYPE = "std_msgs/msg/String"
 STORAGES = ("mcap", "sqlite3")
 WORLD_FRAME = "world"
+ROS_DISTRO = "jazzy"
+CHUNK_SIZE = 256 * 1024  # [bytes] mcap chunk (~1 s of a 200 Hz Talos recording): the unit a CRC protects
 
 
 def typestore():
@@ -67,6 +73,75 @@ def _absolute(topic: str) -> str:
     return topic if topic.startswith("/") else f"/{topic}"
 
 
+def offered_qos(topic: str) -> list[Any]:
+    """The QoS a topic is recorded with: reliable, keep-last; ``ground_truth`` topics transient_local (depth 1),
+    the streams volatile (depth 1000), as the nodes publish them."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    infinite = QosTime(9223372036, 854775807)  # rosbag2's "default" (infinite) deadline, lifespan and lease
+    latched = topic.rstrip("/").split("/")[-1] == "ground_truth"
+    return [Qos(QosHistory.KEEP_LAST, 1 if latched else 1000, QosReliability.RELIABLE,
+                QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE, infinite, infinite,
+                QosLiveliness.AUTOMATIC, infinite, False)]
+
+
+class _CrcMcapStorage:
+    """A rosbags storage writer (its ``StorageWriter`` protocol) whose ``.mcap`` is written by the ``mcap`` library,
+    with chunk, data and summary CRCs, and the ``rosbag2`` metadata record that ``ros2 bag`` writes."""
+
+    def __init__(self, path: Path, compression: Any) -> None:
+        from importlib.metadata import version
+
+        from mcap.writer import CompressionType, Writer
+
+        self.path = path / f"{path.name}.mcap"
+        self._file = self.path.open("xb")
+        self._mcap = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.NONE, enable_crcs=True,
+                            enable_data_crcs=True)
+        self._mcap.start(profile="ros2", library=f"task_recognition, mcap {version('mcap')}")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[int, int] = {}
+
+    def add_msgtype(self, connection: Any) -> None:
+        from rosbags.interfaces import MessageDefinitionFormat
+
+        encoding = "ros2msg" if connection.msgdef.format == MessageDefinitionFormat.MSG else "ros2idl"
+        self._schemas[connection.msgtype] = self._mcap.register_schema(
+            connection.msgtype, encoding, connection.msgdef.data.encode())
+
+    def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
+        self._channels[connection.id] = self._mcap.register_channel(
+            connection.topic, connection.ext.serialization_format, self._schemas[connection.msgtype],
+            {"offered_qos_profiles": offered_qos_profiles})
+
+    def write(self, connection: Any, timestamp: int, data: bytes | memoryview) -> None:
+        self._mcap.add_message(self._channels[connection.id], log_time=timestamp, data=bytes(data),
+                               publish_time=timestamp)
+
+    def close(self, version: int, metadata: str) -> None:
+        self._mcap.add_metadata("rosbag2", {"serialized_metadata": _with_distro(metadata), "ros_distro": ROS_DISTRO})
+        self._mcap.finish()
+        self._file.close()
+
+    def abort(self) -> None:
+        self._file.close()
+
+
+def _with_distro(metadata_yaml: str) -> str:
+    """rosbags writes ``ros_distro: rosbags`` into the bag's metadata; the messages are Jazzy's."""
+    return metadata_yaml.replace("ros_distro: rosbags", f"ros_distro: {ROS_DISTRO}")
+
+
+def _writer_class():
+    """rosbags' rosbag2 Writer with the CRC-writing mcap storage."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    class CrcWriter(Writer):
+        STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _CrcMcapStorage}
+
+    return CrcWriter
+
+
 class BagWriter:
     """Write a rosbag2 bag at ``path`` (a directory that must not exist yet; ``overwrite`` removes it first).
 
@@ -89,7 +164,7 @@ class BagWriter:
         self._connections: dict[str, Any] = {}
 
     def __enter__(self) -> "BagWriter":
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2 import StoragePlugin
 
         if self.path.exists():
             if not self.overwrite:
@@ -99,7 +174,7 @@ class BagWriter:
         plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = Writer(self.path, version=9, storage_plugin=plugin)
+            self._writer = _writer_class()(self.path, version=9, storage_plugin=plugin)
             self._writer.open()
         except Exception as err:  # rosbags raises WriterError, OSError, ...
             msg = f"bag {self.path}: cannot create ({err})"
@@ -110,6 +185,8 @@ class BagWriter:
         if self._writer is not None:
             try:
                 self._writer.close()
+                meta = self.path / "metadata.yaml"
+                meta.write_text(_with_distro(meta.read_text()))
             except Exception as err:
                 msg = f"bag {self.path}: cannot finish writing ({err})"
                 raise BagError(msg) from err
@@ -126,7 +203,7 @@ class BagWriter:
         try:
             conn = self._connections.get(topic)
             if conn is None:
-                conn = self._writer.add_connection(topic, msgtype, typestore=ts)
+                conn = self._writer.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=offered_qos(topic))
                 self._connections[topic] = conn
             elif conn.msgtype != msgtype:
                 msg_ = f"bag {self.path}: topic {topic} already has type {conn.msgtype}, not {msgtype}"
@@ -280,8 +357,14 @@ class _Reader:
 
     def deserialized(self, topics: list[str], salvage: bool = False,
                      log: RepairLog | None = None) -> Iterator[tuple[str, Any, int]]:
-        """``(topic, message, record time [ns])`` of ``topics`` in record order; with ``salvage`` reading stops at
-        the first damage (noted in ``log``) instead of raising."""
+        """``(topic, message, record time [ns])`` of ``topics`` in record order. A damaged bag raises a BagError;
+        with ``salvage`` the damaged mcap chunks are skipped (their CRC fails) and reading goes on after them,
+        or for other storages reading stops at the first damage; either way ``log`` says so."""
+        mcaps = sorted(self.path.glob("*.mcap")) if self.path.is_dir() else [self.path]
+        if salvage and mcaps and all(p.suffix == ".mcap" for p in mcaps):
+            for mcap_path in mcaps:
+                yield from _salvage_mcap(mcap_path, set(topics), log if log is not None else RepairLog(str(self.path)))
+            return
         connections = [c for c in self._reader.connections if c.topic in set(topics)]
         try:
             for conn, t_ns, raw in self._reader.messages(connections=connections):
@@ -316,6 +399,74 @@ class _Reader:
         return int(self._reader.start_time), int(self._reader.end_time)
 
 
+def _salvage_mcap(path: Path, topics: set[str], log: RepairLog) -> Iterator[tuple[str, Any, int]]:
+    """The readable messages of ``topics`` in the mcap file ``path``, chunk by chunk, each checked against its
+    CRC: a damaged chunk is skipped (and counted). Chunks are located through the summary's chunk index when the
+    file's end is intact, else by reading the records in sequence until the first damaged record frame."""
+    from io import BytesIO
+
+    from mcap.reader import make_reader
+    from mcap.records import Channel, Chunk, Message, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    skipped: list[Chunk] = []
+    ts = typestore()
+
+    def decode(records: Iterator[Any]) -> Iterator[tuple[str, Any, int]]:
+        for record in records:
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception:  # CRC mismatch, or records inside the chunk that do not parse
+                    skipped.append(record)
+                    continue
+                yield from decode(iter(inner))
+            elif isinstance(record, Schema):
+                schemas[record.id] = record.name
+            elif isinstance(record, Channel):
+                channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+            elif isinstance(record, Message) and record.channel_id in channels:
+                topic, msgtype = channels[record.channel_id]
+                if topic in topics:
+                    try:
+                        message = ts.deserialize_cdr(record.data, msgtype)
+                    except Exception:
+                        log.add("salvage: undecodable messages skipped")
+                        continue
+                    yield topic, message, int(record.log_time)
+
+    with path.open("rb") as stream:
+        try:
+            summary = make_reader(stream).get_summary()
+        except Exception:
+            summary = None
+        if summary is not None and summary.chunk_indexes:
+            schemas.update({k: v.name for k, v in summary.schemas.items()})
+            channels.update({k: (c.topic, schemas.get(c.schema_id, "")) for k, c in summary.channels.items()})
+            for index in sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset)):
+                stream.seek(index.chunk_start_offset)
+                frame = BytesIO(stream.read(index.chunk_length))
+                try:  # the chunk record alone (the frame holds nothing after it)
+                    chunk = next(iter(StreamReader(frame, skip_magic=True, emit_chunks=True).records))
+                except Exception:
+                    chunk = None
+                if not isinstance(chunk, Chunk):
+                    log.add("salvage: damaged chunk frames skipped")
+                    continue
+                yield from decode(iter([chunk]))
+        else:
+            log.add(f"salvage: {path.name} has no readable summary: read in sequence up to the first damage")
+            stream.seek(0)
+            try:
+                yield from decode(StreamReader(stream, emit_chunks=True).records)
+            except Exception as err:  # a damaged record frame: nothing after it can be located
+                log.add(f"salvage: reading stopped at a damaged record ({_describe(err)})")
+    if skipped:
+        log.add(f"salvage: {len(skipped)} damaged chunk(s) of {path.name} skipped (CRC mismatch)")
+
+
 def _describe(err: BaseException) -> str:
     text = str(err).strip().splitlines()
     return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
@@ -338,12 +489,14 @@ def read_messages(path: str | Path, topic: str) -> list[tuple[int, Any]]:
         return list(reader.messages(topic))
 
 
-def read_ground_truth(path: str | Path, topic: str = GROUND_TRUTH_TOPIC) -> dict[str, Any] | None:
-    """The JSON ground truth of a simulated motion (last message of ``topic``), or None if the bag has none."""
+def read_ground_truth(path: str | Path, topic: str = GROUND_TRUTH_TOPIC, salvage: bool = False) -> dict[str, Any] | None:
+    """The JSON ground truth of a simulated motion (last message of ``topic``), or None if the bag has none
+    (or, with ``salvage``, if it is not readable)."""
     with _Reader(path) as reader:
         last = None
-        for _, message in reader.messages(topic, required=False):
-            last = message
+        if _absolute(topic) in {t.name for t in reader.topics()}:
+            for _, message, _ in reader.deserialized([_absolute(topic)], salvage=salvage):
+                last = message
     if last is None:
         return None
     try:
