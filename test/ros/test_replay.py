@@ -150,3 +150,32 @@ def test_replay_of_the_paper_bag_2b_into_a_running_recognizer_yields_the_2b_task
         assert replay.returncode == 0
         names = sorted(s.name for s in ros.messages["/recognizer/detected_tasks"][-1].status)
         assert names == truth, log[-1500:]
+
+
+def test_a_ros1_bag_is_replayed_as_ros2_messages(ros_env: dict, tmp_path: Path) -> None:
+    """A ROS 1 `.bag` (converted from the small bag): its JointStates arrive as ROS 2 messages with the recorded
+    stamps and positions (ROS 1 serialisation converted, Header.seq dropped)."""
+    import sys as _sys
+
+    from sensor_msgs.msg import JointState
+
+    _sys.path.insert(0, str(REPO_ROOT / "test" / "core"))
+    from test_ros1_bags import to_ros1
+
+    write_small_bag(tmp_path / "bag", "mcap")
+    bag = to_ros1(tmp_path / "bag", tmp_path / "small.bag")
+    stream, _ = _stream_qos()
+    with listener(ros_env) as ros:
+        ros.subscribe(JointState, "/joint_states", stream)
+        replay = start_node(REPLAY, ros_env, tmp_path / "replay.log",
+                            args=[str(bag), "--rate", "4", "--wait-node", "test_listener"])
+        with nodes(replay):
+            ros.spin_until(lambda: replay.poll() is not None, 25.0)
+            ros.spin_for(0.3)
+        log = (tmp_path / "replay.log").read_text()
+        assert replay.returncode == 0, log
+        received = ros.messages["/joint_states"]
+        assert len(received) == N_SAMPLES, log
+        np.testing.assert_allclose([m.position[0] for m in received], np.linspace(0.0, 0.5, N_SAMPLES))
+        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in received]
+        assert stamps == [T0_NS + k * PERIOD_NS for k in range(N_SAMPLES)]

@@ -381,7 +381,9 @@ class _Reader:
     def raw_messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
         """``(topic, type, record time [ns], CDR bytes)`` of ``topics`` (all if None), in record order.
 
-        The bytes are the recorded serialisation, as ``rclpy`` publishes them (``Publisher.publish(bytes)``).
+        The bytes are the recorded serialisation, as ``rclpy`` publishes them (``Publisher.publish(bytes)``); the
+        messages of a ROS 1 bag are converted to their ROS 2 Jazzy type (same fields, ``Header.seq`` dropped)
+        and CDR-serialised.
         """
         wanted = None if topics is None else {_absolute(t) for t in topics}
         connections = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
@@ -389,7 +391,11 @@ class _Reader:
             return
         try:
             for conn, t_ns, raw in self._reader.messages(connections=connections):
+                if not self._reader.is2:
+                    raw = typestore().serialize_cdr(to_ros2(self._reader.deserialize(raw, conn.msgtype)), conn.msgtype)
                 yield conn.topic, conn.msgtype, int(t_ns), bytes(raw)
+        except BagError:
+            raise
         except Exception as err:
             msg = f"bag {self.path}: cannot read messages ({_describe(err)})"
             raise BagError(msg) from err
@@ -465,6 +471,32 @@ def _salvage_mcap(path: Path, topics: set[str], log: RepairLog) -> Iterator[tupl
                 log.add(f"salvage: reading stopped at a damaged record ({_describe(err)})")
     if skipped:
         log.add(f"salvage: {len(skipped)} damaged chunk(s) of {path.name} skipped (CRC mismatch)")
+
+
+def to_ros2(message: Any) -> Any:
+    """A rosbags message of a ROS 1 type as the ROS 2 Jazzy message of the same name: field by field, the fields
+    ROS 2 dropped (``std_msgs/Header.seq``) left out; a type or field ROS 2 does not have is a BagError."""
+    import dataclasses
+
+    msgtype = message.__msgtype__
+    cls = typestore().types.get(msgtype)
+    if cls is None:
+        msg = f"message type {msgtype} has no ROS 2 Jazzy counterpart"
+        raise BagError(msg)
+    values = {}
+    for item in dataclasses.fields(cls):
+        if item.name == "__msgtype__":
+            continue
+        if not hasattr(message, item.name):
+            msg = f"{msgtype}: field {item.name!r} of the ROS 2 type is not in the ROS 1 message"
+            raise BagError(msg)
+        value = getattr(message, item.name)
+        if hasattr(value, "__msgtype__"):
+            value = to_ros2(value)
+        elif isinstance(value, list) and value and hasattr(value[0], "__msgtype__"):
+            value = [to_ros2(v) for v in value]
+        values[item.name] = value
+    return cls(**values)
 
 
 def _describe(err: BaseException) -> str:
