@@ -36,6 +36,10 @@ ROSDEP_KEYS: dict[str, str | None] = {
     "diagnostic_msgs": "diagnostic_msgs",
     "visualization_msgs": "visualization_msgs",
     "task_recognition": "task_recognition",
+    "PIL": "python3-pil",
+    "coal": "coal",
+    "umsgpack": None,  # u-msgpack-python (meshcat's own dependency)
+    "fast_simplification": None,
     "mcap": None,  # mcap files with CRCs (rosdistro has only mcap-ros2-support)
     "pink": None,  # pin-pink
     "dask": None,

@@ -27,7 +27,12 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- pip only (no rosdep key in ros/rosdistro; requirements.txt installs them): mcap, pin-pink -->
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>coal</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <!-- pip only (no rosdep key in ros/rosdistro; requirements.txt installs them): mcap, pin-pink,
+       meshcat, u-msgpack-python, fast-simplification, dask, distributed -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
