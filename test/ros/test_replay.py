@@ -47,6 +47,20 @@ def write_small_bag(path: Path, storage: str) -> list[bytes]:
         return [raw for topic, _, _, raw in reader.raw_messages(["/joint_states"])]
 
 
+def play_to_the_end(ros, ros_env: dict, tmp_path: Path, args: list[str]) -> tuple[list, str]:
+    """Replay ``args`` (waiting for the test listener's subscription) until it exits 0; the N_SAMPLES JointStates
+    the listener received, and the replay log."""
+    replay = start_node(REPLAY, ros_env, tmp_path / "replay.log", args=[*args, "--wait-node", "test_listener"])
+    with nodes(replay):
+        ros.spin_until(lambda: replay.poll() is not None, 25.0)
+        ros.spin_for(0.5)
+    log = (tmp_path / "replay.log").read_text()
+    assert replay.returncode == 0, log
+    received = ros.messages["/joint_states"]
+    assert len(received) == N_SAMPLES, log
+    return received, log
+
+
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
 def test_replay_publishes_the_recorded_bytes_on_the_selected_remapped_topics_at_the_scaled_pace(
         storage: str, ros_env: dict, tmp_path: Path) -> None:
@@ -62,16 +76,9 @@ def test_replay_publishes_the_recorded_bytes_on_the_selected_remapped_topics_at_
         ros.subscribe(JointState, "/joint_states", stream, raw=True)
         ros.subscribe(String, "/truth", latched)
         ros.subscribe(String, "/other", stream)
-        replay = start_node(REPLAY, ros_env, tmp_path / "replay.log",
-                            args=[str(tmp_path / "bag"), "--rate", "2", "--topics", "/joint_states", "/ground_truth",
-                                  "--remap", "/ground_truth:=/truth", "--wait-node", "test_listener"])
-        with nodes(replay):
-            ros.spin_until(lambda: replay.poll() is not None, 25.0)
-            ros.spin_for(0.5)
-        log = (tmp_path / "replay.log").read_text()
-        assert replay.returncode == 0, log
-        received = ros.messages["/joint_states"]
-        assert len(received) == N_SAMPLES, log
+        received, log = play_to_the_end(ros, ros_env, tmp_path, [
+            str(tmp_path / "bag"), "--rate", "2", "--topics", "/joint_states", "/ground_truth",
+            "--remap", "/ground_truth:=/truth"])
         assert [bytes(m) for m in received] == recorded
         arrivals = np.array(ros.arrivals["/joint_states"])
         expected_s = (N_SAMPLES - 1) * PERIOD_NS * 1e-9 / 2.0
@@ -167,15 +174,7 @@ def test_a_ros1_bag_is_replayed_as_ros2_messages(ros_env: dict, tmp_path: Path) 
     stream, _ = _stream_qos()
     with listener(ros_env) as ros:
         ros.subscribe(JointState, "/joint_states", stream)
-        replay = start_node(REPLAY, ros_env, tmp_path / "replay.log",
-                            args=[str(bag), "--rate", "4", "--wait-node", "test_listener"])
-        with nodes(replay):
-            ros.spin_until(lambda: replay.poll() is not None, 25.0)
-            ros.spin_for(0.3)
-        log = (tmp_path / "replay.log").read_text()
-        assert replay.returncode == 0, log
-        received = ros.messages["/joint_states"]
-        assert len(received) == N_SAMPLES, log
+        received, _ = play_to_the_end(ros, ros_env, tmp_path, [str(bag), "--rate", "4"])
         np.testing.assert_allclose([m.position[0] for m in received], np.linspace(0.0, 0.5, N_SAMPLES))
         stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in received]
         assert stamps == [T0_NS + k * PERIOD_NS for k in range(N_SAMPLES)]
