@@ -154,3 +154,42 @@ def test_a_recording_with_several_motions_gives_one_row_per_segment():
         (0, 0.5, 3.0, ["com", "gaze"]), (1, 4.0, 9.0, ["right_grab"])]
     assert rows[0]["warnings"] == ["12 duplicate samples dropped"]
     assert batch.to_csv(rows[0])["gains"] == "com=hold;gaze=2.0"
+
+
+def _stderr_on_a_terminal(args: list[str]) -> str:
+    """Run ``task-recognition`` with stderr on a pseudo-terminal; return what it wrote there."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a 100-column terminal
+    try:
+        done = subprocess.run([str(CLI), *args], stdout=subprocess.DEVNULL, stderr=slave, timeout=120)
+        os.close(slave)
+        slave = -1
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # EIO: the terminal has no writer left
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+    finally:
+        if slave >= 0:
+            os.close(slave)
+        os.close(master)
+    assert done.returncode == 0
+    return b"".join(chunks).decode(errors="replace")
+
+
+def test_progress_bar_shows_done_total_and_rate_on_a_terminal_and_not_with_quiet(bags, tmp_path):
+    shown = _stderr_on_a_terminal(["batch", str(bags / "bare.mcap"), "--out", str(tmp_path / "a.csv"), "--jobs", "1"])
+    assert "batch: 100%" in shown and "1/1" in shown and ("bag/s" in shown or "s/bag" in shown), shown
+    quiet = _stderr_on_a_terminal(["batch", str(bags / "bare.mcap"), "--out", str(tmp_path / "b.csv"), "--jobs", "1",
+                                   "--quiet"])
+    assert "%|" not in quiet, quiet

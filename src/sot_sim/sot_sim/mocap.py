@@ -357,6 +357,7 @@ def record_paper_mocap(out: Path, scenario_ids: list[str] | None = None, seed: i
     ``calibration_out`` if given) and ``<out>/motion_<id>`` for each scenario. Returns (id, path, frames, failed)."""
     from task_recognition.calibration import save_calibration
     from task_recognition.mocap_ik import load_ik_options
+    from task_recognition.progress import progress_bar
 
     from task_recognition.config import config_file
 
@@ -378,12 +379,14 @@ def record_paper_mocap(out: Path, scenario_ids: list[str] | None = None, seed: i
     if calibration_out is not None:
         save_calibration(result, calibration_out, source=str(cal_path))
     written = [(CALIBRATION_BAG, cal_path, frames, 0)]
-    for scenario in selected:
-        run = simulate_scenario(scenario, pool, scenarios)
-        path = Path(out) / f"motion_{scenario.id}"
-        motion_seed = seed + 1 + scenarios.ids.index(scenario.id)  # the same bag whichever subset is recorded
-        solved = record_mocap_run(path, run, robot, setup, result.calibration, options, motion_seed, storage)
-        written.append((scenario.id, path, len(solved.frames), len(solved.failures)))
+    with progress_bar(len(selected), "recording mocap", "bag") as bar:
+        for scenario in selected:
+            run = simulate_scenario(scenario, pool, scenarios)
+            path = Path(out) / f"motion_{scenario.id}"
+            motion_seed = seed + 1 + scenarios.ids.index(scenario.id)  # the same bag whichever subset is recorded
+            solved = record_mocap_run(path, run, robot, setup, result.calibration, options, motion_seed, storage)
+            written.append((scenario.id, path, len(solved.frames), len(solved.failures)))
+            bar.update(1)
     return written
 
 
