@@ -43,6 +43,7 @@ class Settings:
     method: str = Method.ROBUST.value
     topic: str = "/joint_states"
     base_topic: str | None = "/base_pose"
+    salvage: bool = False
 
 
 def find_bags(paths: list[Path]) -> list[Path]:
@@ -114,7 +115,8 @@ def analyse(bag: str, settings: Settings) -> list[dict[str, Any]]:
 
     try:
         pool = load_pool(settings.pool_file)
-        result = analyze_bag(bag, pool, RecognitionOptions(Method(settings.method)), settings.topic, settings.base_topic)
+        result = analyze_bag(bag, pool, RecognitionOptions(Method(settings.method)), settings.topic, settings.base_topic,
+                             salvage=settings.salvage)
     except TaskRecognitionError as err:
         return [error_row(bag, _one_line(err))]
     except Exception as err:  # a bug or a library failure on strange input: still one row, the batch goes on
@@ -169,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--method", choices=[m.value for m in Method], default=Method.ROBUST.value)
     parser.add_argument("--topic", default="/joint_states", help="JointState topic (default: %(default)s)")
     parser.add_argument("--base-topic", default="/base_pose", help="base PoseStamped topic (default: %(default)s)")
+    parser.add_argument("--salvage", action="store_true", help="analyse what is readable of damaged bags (as analyze --salvage)")
     return parser
 
 
@@ -180,11 +183,12 @@ def main(argv: list[str]) -> int:
     if not pool_file.is_file():
         msg = f"--pool {pool_file}: no such file"
         raise ConfigError(msg)
-    settings = Settings(str(pool_file), args.method, args.topic, args.base_topic or None)
+    settings = Settings(str(pool_file), args.method, args.topic, args.base_topic or None, args.salvage)
     previous = read_output(args.out)
     done = {row["bag"] for row in previous}
     todo = bags if args.force else [b for b in bags if b not in done]
-    keep = [row for row in previous if row["bag"] not in set(todo)]
+    redo = set(todo)
+    keep = [row for row in previous if row["bag"] not in redo]
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         if len(keep) != len(previous) or not previous:  # --force dropped rows, or a new file: (re)write it

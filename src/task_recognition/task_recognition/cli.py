@@ -14,7 +14,7 @@ from .errors import TaskRecognitionError
 COMMANDS: dict[str, tuple[str, str]] = {
     "analyze": ("task_recognition.analyze", "recognise the active tasks in a rosbag2 recording"),
     "batch": ("task_recognition.batch", "analyse many recordings on Dask, one CSV row per motion"),
-    "bench": ("task_recognition.bench", "benchmarks: accuracy, speed, ik"),
+    "bench": ("task_recognition.bench", "benchmarks: accuracy, speed, ik, batch"),
     "calibrate": ("task_recognition.calibration_cli", "estimate the mocap calibration of eq. 12 from a bag"),
     "watch": ("task_recognition.nodes.watch", "print detected task sets as they arrive on the ROS graph"),
 }

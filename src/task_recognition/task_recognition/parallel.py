@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -46,6 +47,8 @@ def dask_client(jobs: int, scheduler: str | None = None) -> Iterator[Any]:
         finally:
             client.close()
         return
+    # the scheduler's HTTP endpoints (health checks) move to a free port when 8787 is taken: nothing to report
+    warnings.filterwarnings("ignore", message="Port 8787 is already in use", category=UserWarning)
     cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
                            dashboard_address=None, silence_logs=logging.ERROR)
     try:
@@ -74,6 +77,8 @@ def run_all(
     if jobs < 1:
         msg = f"--jobs must be >= 1, got {jobs}"
         raise ConfigError(msg)
+    if not items:
+        return
     with progress_bar(len(items), desc, unit) as bar:
         if jobs == 1 and not scheduler:
             for item in items:
@@ -88,7 +93,7 @@ def run_all(
             return
         from dask.distributed import as_completed
 
-        with dask_client(jobs, scheduler) as client:
+        with dask_client(min(jobs, len(items)), scheduler) as client:
             futures = client.map(function, items, *[[a] * len(items) for a in args], pure=False)
             index = {future.key: k for k, future in enumerate(futures)}
             done: dict[int, Any] = {}

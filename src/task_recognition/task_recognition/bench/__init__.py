@@ -1,4 +1,4 @@
-"""``task-recognition bench {accuracy,speed,ik}``: benchmarks (commands, not timed tests).
+"""``task-recognition bench {accuracy,speed,ik,batch}``: benchmarks (commands, not timed tests).
 
 The benchmarks generate their motions with the ``sot_sim`` package (the simulated stack of tasks), which
 depends on this one; it is imported only here, when a benchmark runs.
@@ -14,6 +14,7 @@ BENCHMARKS = {
     "accuracy": ("task_recognition.bench.accuracy", "recognition accuracy per benchmark family (paper motions, random stacks, mocap, ...)"),
     "speed": ("task_recognition.bench.speed", "analysis time of a 500-sample motion vs the Jacobian floor"),
     "ik": ("task_recognition.bench.ik", "mocap IK accuracy and time per frame, against pink"),
+    "batch": ("task_recognition.bench.batch_speed", "wall time of `batch` on 40 bags, 1 worker vs 2"),
 }
 
 

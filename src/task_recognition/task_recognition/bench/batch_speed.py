@@ -1,0 +1,81 @@
+"""``task-recognition bench batch``: wall time of ``task-recognition batch`` on N bags, 1 worker vs N workers.
+
+Records ``--bags`` simulated bags (the nine paper motions at 2, 2.5, 3, 3.5, 4 s, … in turn; 400–800 samples
+each) into a temporary directory, then runs ``task-recognition batch`` on them in a fresh process — imports and cluster start included —
+with ``--jobs 1`` (in-process analysis) and with ``--jobs J`` (a local Dask cluster of J processes), and checks that both wrote the
+same rows. The load average of the machine is reported next to the times: on a shared machine it says how much
+of the figure is the machine, not the code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ..errors import ConfigError
+
+DURATIONS_S = (2.0, 2.5, 3.0, 3.5, 4.0)
+
+
+def record_bags(out: Path, count: int) -> list[Path]:
+    """``count`` bags: every paper scenario at each duration of :data:`DURATIONS_S` in turn."""
+    from sot_sim.record_all import record
+    from sot_sim.scenarios import load_scenarios
+
+    from ..config import config_file
+
+    ids = load_scenarios(config_file("scenarios.yaml")).ids
+    paths: list[Path] = []
+    for k, duration in enumerate(DURATIONS_S * (count // (len(ids) * len(DURATIONS_S)) + 1)):
+        wanted = ids[: count - len(paths)]
+        if not wanted:
+            break
+        paths += [bag.path for bag in record(wanted, out / f"set{k}_{duration:g}s", duration_s=duration)]
+    return paths
+
+
+def timed_batch(bags: Path, out: Path, jobs: int) -> dict:
+    """``task-recognition batch`` in a fresh process, as a user runs it (imports and cluster start included)."""
+    load_before = os.getloadavg()
+    start = time.perf_counter()
+    code = subprocess.run([sys.executable, "-m", "task_recognition.cli", "batch", str(bags), "--out", str(out),
+                           "--jobs", str(jobs), "--quiet"], stdout=subprocess.DEVNULL).returncode
+    elapsed = time.perf_counter() - start
+    return {"jobs": jobs, "elapsed_s": elapsed, "exit_code": code, "load_before": load_before[0],
+            "load_after": os.getloadavg()[0]}
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="task-recognition bench batch", description=__doc__.splitlines()[0])
+    parser.add_argument("--bags", type=int, default=40, help="number of bags (default: %(default)s)")
+    parser.add_argument("--jobs", type=int, default=2, help="workers of the parallel run (default: %(default)s)")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    if args.bags < 1 or args.jobs < 2:
+        raise ConfigError("bench batch: --bags must be >= 1 and --jobs >= 2")
+    with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
+        root = Path(tmp)
+        bags = record_bags(root / "bags", args.bags)
+        serial = timed_batch(root / "bags", root / "serial.csv", 1)
+        parallel = timed_batch(root / "bags", root / "parallel.csv", args.jobs)
+        same = (root / "serial.csv").read_text() == (root / "parallel.csv").read_text()
+        rows = len((root / "serial.csv").read_text().splitlines()) - 1
+    report = {"bags": len(bags), "rows": rows, "identical_rows": same, "runs": [serial, parallel],
+              "speedup": serial["elapsed_s"] / parallel["elapsed_s"], "cpus": os.cpu_count()}
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        print(f"{report['bags']} bags, {rows} rows, rows identical: {'yes' if same else 'NO'}")
+        print("| workers | wall time [s] | load average before / after |")
+        print("|---|---|---|")
+        for run in report["runs"]:
+            label = "1 (in-process)" if run["jobs"] == 1 else f"{run['jobs']} (local Dask cluster, start included)"
+            print(f"| {label} | {run['elapsed_s']:.1f} | {run['load_before']:.1f} / {run['load_after']:.1f} |")
+        print(f"speed-up {report['speedup']:.2f}x on {report['cpus']} CPUs")
+    return 0 if same else 1
