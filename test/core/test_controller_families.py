@@ -27,3 +27,13 @@ def test_a_switch_motion_carries_its_switch_times_and_a_truth_per_constant_stack
     assert len(motion.switch_times_s) == 1 and 0.0 < motion.switch_times_s[0] < motion.trajectory.duration_s
     assert len(motion.truth_segments) == 2 and motion.truth_segments[0] != motion.truth_segments[1]
     assert set().union(*map(set, motion.truth_segments)) == set(motion.truth)
+
+
+def test_a_motion_without_a_feasible_draw_is_excluded_not_an_abort(pool: TaskPool) -> None:
+    """A draw budget that cannot be met (a bound active at every sample, one attempt) gives an excluded motion."""
+    from task_recognition.bench.controller_families import SotSimFamily
+    from task_recognition.stack import JointLimitMode
+
+    family = SotSimFamily("impossible", "test", {"joint_limits": JointLimitMode.LOCK, "min_limited_share": 1.0, "max_attempts": 1})
+    motion = family.build(family.specs(1, 0)[0], pool)
+    assert motion.excluded == "infeasible" and motion.truth == []

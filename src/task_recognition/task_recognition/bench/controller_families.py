@@ -31,6 +31,7 @@ from task_recognition.stack import JointLimitMode
 
 from ..errors import SolverError
 from ..pool import TaskPool
+from ..trajectory import JointTrajectory
 from .families import BenchMotion, MotionSpec
 from .scenario_families import identifiable_motion
 
@@ -39,6 +40,14 @@ POSTURE_GAIN_RANGE = (0.5, 2.0)  # [1/s]
 VELOCITY_LIMIT_SCALE = 0.15  # share of the URDF's velocity limits (so that they bind on our motions)
 MIN_LIMIT_SHARE = 0.05  # a bound is active on at least this share of the samples
 ENCODER_COUNTS = 2**17  # counts per revolution
+
+
+def _infeasible(spec: MotionSpec, pool: TaskPool) -> BenchMotion:
+    """A motion whose draws all failed (none feasible): counted and listed as excluded, never scored."""
+    q = np.tile(pool.robot.q_reference, (2, 1))
+    trajectory = JointTrajectory(np.array([0.0, 0.005]), list(pool.robot.actuated_joints), q[:, pool.robot.root_nq:],
+                                 q[:, :7] if pool.robot.root_nq == 7 else None, source=spec.name)
+    return BenchMotion(spec.name, trajectory, [], {}, {}, excluded="infeasible")
 
 
 @dataclass(frozen=True)
@@ -61,16 +70,15 @@ class PinkFamily:
             cost = float(np.exp(rng.uniform(*np.log(POSTURE_COST_RANGE))))
             options = replace(options, posture_cost=round(cost, 5), posture_gain=round(float(rng.uniform(*POSTURE_GAIN_RANGE)), 3))
         for _ in range(options.max_attempts):
-            run = random_pink_motion(rng, pool, options, name=spec.name)
             try:
+                run = random_pink_motion(rng, pool, options, name=spec.name)
                 truth = pink_truth(run, pool)
-            except SolverError:  # pink cannot run the motion without one of its tasks: its truth is unknown
+            except SolverError:  # no feasible draw, or pink cannot run it without one of its tasks (truth unknown)
                 continue
             if not options.switch or len({tuple(sorted(s)) for s in truth.segments}) > 1:
                 break  # (a switch that changes no segment's truth tests nothing)
         else:
-            msg = f"{spec.name}: no motion with a known truth in {options.max_attempts} draws"
-            raise SolverError(msg)
+            return _infeasible(spec, pool)
         trajectory = resample(run.trajectory(pool.robot.actuated_joints, pool.robot.root_nq), self.sampling,
                               seed=int(spec.params["index"]))
         return BenchMotion(
@@ -115,7 +123,10 @@ class SotSimFamily:
         options = dict(self.stack_options)
         if self.random_posture:
             options["posture_gain"] = round(float(rng.uniform(*POSTURE_GAIN_RANGE)), 3)
-        run = random_stack(rng, pool, scenario_id=f"r{index:03d}", **options)
+        try:
+            run = random_stack(rng, pool, scenario_id=f"r{index:03d}", **options)
+        except SolverError:
+            return _infeasible(spec, pool)
         return identifiable_motion(spec.name, run, pool, None)
 
 
