@@ -14,3 +14,7 @@ tasks:
   - {name: gaze, type: gaze, frame: rgbd_optical_frame}
   - {name: head, type: placement, frame: head_2_link}
   - {name: chest, type: orientation, frame: torso_2_link}
+regularisation:     # the posture task of real whole-body controllers (lowest level / low QP weight), unknown gain
+  name: posture     # (zero allowed): accounted for in every analysis, reported as "regularisation", never a task
+  type: posture
+  references: [first_sample, half_sitting]

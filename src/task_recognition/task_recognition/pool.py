@@ -11,6 +11,10 @@ File format::
       - {name: com, type: com}
       - {name: right_grab, type: position, frame: gripper_right_base_link}
       ...
+    regularisation:               # optional: the posture task real controllers carry, never reported as a task
+      name: posture
+      type: posture
+      references: [first_sample, half_sitting]   # the first sample and/or named SRDF states
 
 ``type`` is one of :data:`task_recognition.tasks.TASK_TYPES`.
 """
@@ -25,6 +29,9 @@ from .config import load_yaml, require
 from .errors import ConfigError, TaskRecognitionError
 from .robot import RobotModel, load_robot
 from .tasks import TASK_TYPES, Task
+from .tasks.posture_task import PostureTask
+
+FIRST_SAMPLE = "first_sample"  # regularisation reference: the posture of the motion's first sample
 
 
 def make_task(spec: dict[str, Any], robot: RobotModel, where: str) -> Task:
@@ -46,14 +53,26 @@ def make_task(spec: dict[str, Any], robot: RobotModel, where: str) -> Task:
         raise ConfigError(msg) from err
 
 
+@dataclass(frozen=True)
+class Regularisation:
+    """The regularisation task the observed controller may carry below (or, in a QP, beside) its tasks: a joint
+    posture task toward one of ``references`` (``first_sample`` or named SRDF states), with an unknown gain
+    (zero allowed). It takes whatever freedom the tasks leave, so it is accounted for, never recognised."""
+
+    name: str
+    task: PostureTask
+    references: tuple[str, ...]
+
+
 @dataclass
 class TaskPool:
-    """The robot, its support constraint and the candidate tasks (in file order)."""
+    """The robot, its support constraint, the candidate tasks (in file order) and the optional regularisation."""
 
     robot: RobotModel
     support: Task
     tasks: list[Task]
     source: str
+    regularisation: Regularisation | None = None
 
     @property
     def names(self) -> list[str]:
@@ -104,4 +123,32 @@ def load_pool(path: str | Path, robot: RobotModel | None = None) -> TaskPool:
     if duplicates:
         msg = f"{where}: duplicate task names {duplicates}"
         raise ConfigError(msg)
-    return TaskPool(robot=robot, support=support, tasks=tasks, source=where)
+    regularisation = _regularisation(doc.get("regularisation"), robot, f"{where} regularisation")
+    if regularisation is not None and regularisation.name in names:
+        msg = f"{where}: regularisation {regularisation.name!r} has the name of a task"
+        raise ConfigError(msg)
+    return TaskPool(robot=robot, support=support, tasks=tasks, source=where, regularisation=regularisation)
+
+
+def _regularisation(spec: Any, robot: RobotModel, where: str) -> Regularisation | None:
+    """The ``regularisation:`` entry (absent: None): ``{name, type: posture, references: [...]}``."""
+    if spec is None:
+        return None
+    if not isinstance(spec, dict):
+        msg = f"{where}: must be a mapping, got {spec!r}"
+        raise ConfigError(msg)
+    name = str(require(spec, "name", where))
+    kind = str(require(spec, "type", where))
+    if kind != PostureTask.kind:
+        msg = f"{where}: type must be {PostureTask.kind!r}, got {kind!r}"
+        raise ConfigError(msg)
+    references = spec.get("references", [FIRST_SAMPLE])
+    if not isinstance(references, list) or not references:
+        msg = f"{where}: references must be a non-empty list, got {references!r}"
+        raise ConfigError(msg)
+    states = [entry.key() for entry in robot.model.referenceConfigurations]
+    for ref in references:
+        if ref != FIRST_SAMPLE and ref not in states:
+            msg = f"{where}: reference {ref!r} is neither {FIRST_SAMPLE!r} nor an SRDF state (has {states})"
+            raise ConfigError(msg)
+    return Regularisation(name, PostureTask(name, robot), tuple(str(r) for r in references))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -12,11 +12,13 @@ from ..pool import TaskPool
 from ..results import Method, RecognitionResult
 from ..tasks import GazeTask
 from ..trajectory import JointTrajectory
+from .bounds import at_bounds, bound_warning, masked_kinematics
 from .candidates import Candidates, build_candidates
 from .gaze_point import estimate_gaze_point
 from .kinematics import pool_kinematics
 from .paper import select_paper
 from .problem import SelectionProblem
+from .regularisation import regularisation_columns
 from .report import report
 from .robust import select_robust
 
@@ -52,11 +54,22 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         raise TrajectoryError(msg)
     motion = prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms)
     kin = pool_kinematics(motion, pool)
+    reg = regularisation_columns(motion, pool)
+    warnings = []
+    bounded = at_bounds(motion, pool.robot)
+    if bounded.any():  # the bounds' directions join the row space where they are active (see .bounds)
+        mask = 1.0 - bounded
+        motion = replace(motion, velocities=motion.velocities * mask)
+        kin = masked_kinematics(kin, mask)
+        reg = None if reg is None else reg.masked(mask)
+        warnings.append(bound_warning(bounded, pool.robot))
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
-    coarse = SelectionProblem(motion.every(step), kin.every(step), options.epsilon)
+    coarse = SelectionProblem(motion.every(step), kin.every(step), options.epsilon, None if reg is None else reg.every(step))
     chosen, candidates = select(method, coarse, pool)
-    full = SelectionProblem(motion, kin, options.epsilon)
-    return report(method, pool, full, build_candidates(kin, motion, candidates.gaze_points), chosen)
+    full = SelectionProblem(motion, kin, options.epsilon, reg)
+    result = report(method, pool, full, build_candidates(kin, motion, candidates.gaze_points), chosen)
+    result.warnings[:0] = warnings
+    return result
 
 
 def select(method: Method, problem: SelectionProblem, pool: TaskPool) -> tuple[list[str], Candidates]:

@@ -9,6 +9,7 @@ from ..motion import Motion
 from .candidates import Candidate, Candidates
 from .kinematics import PoolKinematics
 from .noise_floor import NoiseFloor
+from .regularisation import RegularisationColumns
 from .row_space import RowSpace, unique_contributions
 
 
@@ -20,8 +21,11 @@ class SelectionProblem:
     stale and nothing needs invalidating. The memo is a cache of a pure function: results do not depend on it.
     """
 
-    def __init__(self, motion: Motion, kin: PoolKinematics, epsilon: float | None) -> None:
+    def __init__(
+        self, motion: Motion, kin: PoolKinematics, epsilon: float | None, regularisation: RegularisationColumns | None = None
+    ) -> None:
         self.motion, self.kin = motion, kin
+        self.regularisation = regularisation
         self.weights = motion.weights_s
         self.motion_norm = motion.motion_norm()
         self.noise = NoiseFloor.of(motion, epsilon)
@@ -32,7 +36,9 @@ class SelectionProblem:
     def base(self) -> RowSpace:
         """Row space of the support constraint alone (computed on first use)."""
         if self._base is None:
-            self._base = RowSpace(self.motion.velocities, self.weights).added(self.kin.support)
+            reg = self.regularisation
+            regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
+            self._base = RowSpace(self.motion.velocities, self.weights, regressors, upper).added(self.kin.support)
         return self._base
 
     def space_of(self, candidates: Candidates, names: list[str]) -> RowSpace:
@@ -50,7 +56,9 @@ class SelectionProblem:
         (:func:`row_space.unique_contributions`; by one row space per removal if the rows are dependent)."""
         blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
         try:
-            return dict(zip(names, unique_contributions(self.motion.velocities, self.weights, blocks)))
+            reg = self.regularisation
+            regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
+            return dict(zip(names, unique_contributions(self.motion.velocities, self.weights, blocks, regressors, upper)))
         except np.linalg.LinAlgError:
             current = self.space_of(candidates, names).residual_norm()
             return {n: self.space_of(candidates, [m for m in names if m != n]).residual_norm() - current for n in names}

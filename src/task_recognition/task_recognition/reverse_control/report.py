@@ -11,7 +11,8 @@ from .behaviour import BehaviourFit, fit_behaviour
 from .candidates import Candidates
 from .paper import paper_fits
 from .problem import SelectionProblem
-from .row_space import prefix_residuals
+from .regularisation import describe
+from .row_space import prefix_residuals, regularised_residual
 
 
 def report(
@@ -25,11 +26,14 @@ def report(
     motion = problem.motion
     first_fits = {name: fit_behaviour(c.edot, motion.times_s, motion.weights_s, c.eta) for name, c in candidates.tasks.items()}
     fits = paper_fits(problem, candidates, chosen) if method is Method.PAPER else {n: first_fits[n] for n in chosen}
-    norms, noise = _prefix_residuals(problem, candidates, chosen)
+    norms, noise, coefficients = _prefix_residuals(problem, candidates, chosen)
+    unique = problem.unique_contributions(candidates, chosen) if chosen else {}
+    total = problem.motion_norm
     detected = [
-        _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name])
+        _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name], unique[name] / total)
         for order, name in enumerate(chosen, start=1)
     ]
+    epsilon = problem.noise.epsilon_of_noise(noise)
     fits_for_plot = [
         CandidateFit(name, motion.times_s, cand.edot, first_fits[name].fitted, first_fits[name].score, name in chosen)
         for name, cand in candidates.tasks.items()
@@ -40,22 +44,43 @@ def report(
         motion_norm=problem.motion_norm,
         residual_norms=norms[1:],
         final_residual=norms[-1],
-        epsilon=problem.noise.epsilon_of_noise(noise),
+        epsilon=epsilon,
         samples=motion.n_samples,
         duration_s=motion.duration_s,
         first_iteration_fits=fits_for_plot,
+        explained=norms[-1] <= epsilon,
+        regularisation=_regularisation(problem, candidates, chosen, coefficients),
     )
 
 
-def _prefix_residuals(problem: SelectionProblem, candidates: Candidates, chosen: list[str]) -> tuple[list[float], float]:
-    """∫‖P q̇‖² dt after the support and each prefix of ``chosen``, and the noise left in the complement."""
+def _regularisation(problem: SelectionProblem, candidates: Candidates, chosen: list[str], coefficients: np.ndarray) -> dict | None:
+    """The regularisation entry when the posture explains a significant part of the motion (else None)."""
+    reg = problem.regularisation
+    if reg is None or coefficients.size < 2 or not np.any(coefficients[1:] > 0.0):
+        return None
+    space = problem.space_of(candidates, chosen)
+    without = regularised_residual(space.moments[:2, :2], reg.upper[:1])[0]  # the posture's columns left out
+    contribution = without - space.residual_norm()
+    if not problem.noise.significant(contribution, 1):
+        return None
+    return describe(reg, coefficients, contribution / problem.motion_norm)
+
+
+def _prefix_residuals(
+    problem: SelectionProblem, candidates: Candidates, chosen: list[str]
+) -> tuple[list[float], float, np.ndarray]:
+    """∫‖P q̇‖² dt after the support and each prefix of ``chosen``, the noise left in the complement, and the
+    regularisation's coefficients."""
     motion = problem.motion
     blocks = [problem.kin.support] + [candidates[n].jacobian for n in chosen]
+    reg = problem.regularisation
+    regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
     try:
-        return prefix_residuals(motion.velocities, motion.weights_s, blocks, motion.velocity_noise_cov)
+        return prefix_residuals(motion.velocities, motion.weights_s, blocks, motion.velocity_noise_cov, regressors, upper)
     except np.linalg.LinAlgError:  # dependent rows somewhere along the motion: the rank-revealing path
         spaces = [problem.space_of(candidates, chosen[:k]) for k in range(len(chosen) + 1)]
-        return [space.residual_norm() for space in spaces], problem.noise.complement_noise(spaces[-1])
+        last = spaces[-1]
+        return [space.residual_norm() for space in spaces], problem.noise.complement_noise(last), last.coefficients()
 
 
 def _detected(
@@ -67,6 +92,7 @@ def _detected(
     order: int,
     fit: BehaviourFit,
     first_fit: BehaviourFit,
+    share: float,
 ) -> DetectedTask:
     """One detected task; a task whose own task-space motion is below the near-zero level keeps its initial value."""
     kin, gaze_points = problem.kin, candidates.gaze_points
@@ -77,7 +103,7 @@ def _detected(
         target = _target(problem, candidates, name, fit)
     subsumes = [n for n in pool.subsumed_by(name) if n not in chosen]
     gazed = [float(x) for x in gaze_points[name]] if name in gaze_points else None
-    return DetectedTask(name, order, fit.score, None if hold else fit.gain, target, hold, subsumes, gazed)
+    return DetectedTask(name, order, fit.score, None if hold else fit.gain, target, hold, subsumes, gazed, share)
 
 
 def _target(problem: SelectionProblem, candidates: Candidates, name: str, fit: BehaviourFit) -> list[float]:

@@ -1,0 +1,89 @@
+"""The regularisation task (posture) as global regressors of the row-space criterion.
+
+A posture task e_p = q_a − q*_a (Jacobian J_p: the controlled actuated joints) with an unknown gain λ ≥ 0, at the
+lowest level of a stack of tasks or as a low-weight term of a weighted QP, leaves the optimality condition of
+its least squares:
+
+    J_pᵀ (J_p q̇ + λ e_p) ∈ row space of the tasks above (or beside) it, at every t
+
+— for the stack, because q̇ minimises ‖J_p q̇ + λ e_p‖ over the null space N of the tasks above
+((J_p N)ᵀ(J_p q̇ + λ e_p) = 0); for a QP min Σ wᵢ‖Jᵢ q̇ − ė*ᵢ‖² + w_p‖J_p q̇ + λ e_p‖² + δ‖q̇‖², from its
+stationarity, with λ scaled by w_p / (w_p + δ). Since J_pᵀ J_p q̇ = q̇ − F, F = (I − J_pᵀJ_p) q̇ the motion the
+posture does not cover (the free flyer), the condition reads
+
+    q̇ − θ F − λ (−J_pᵀ e_p) ∈ row space,   θ ∈ [0, 1], λ ≥ 0 constant along the motion
+
+(θ = w_p / (w_p + δ): 0 without a posture task, where q̇ itself is in the row space, 1 with one). So the
+regularisation adds two *global* unknowns, not rows per sample: it explains the posture's pull without being able
+to absorb the motion of a missing task. One column −J_pᵀ e_p per reference posture (the first sample, named SRDF
+states) lets the data say which reference is pulled toward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..configuration import Configuration
+from ..motion import Motion
+from ..pool import FIRST_SAMPLE, Regularisation, TaskPool
+
+SAME_POSTURE_RAD = 1e-9  # a named reference this close to the first sample is the same reference
+
+
+@dataclass(frozen=True)
+class RegularisationColumns:
+    """Regressors D (T, nv, m) of the regularisation along a motion, their bounds and what each one is.
+
+    Column 0 is F (θ ∈ [0, 1]); columns 1.. are −J_pᵀ e_p for each reference (gain λ ≥ 0)."""
+
+    name: str
+    columns: np.ndarray  # (T, nv, m)
+    upper: np.ndarray  # (m,)
+    references: tuple[str, ...]  # one per posture column (columns 1..)
+
+    def every(self, step: int) -> "RegularisationColumns":
+        """Every ``step``-th sample (see :meth:`Motion.every`)."""
+        if step <= 1:
+            return self
+        return RegularisationColumns(self.name, self.columns[::step], self.upper, self.references)
+
+    def masked(self, mask: np.ndarray) -> "RegularisationColumns":
+        """The columns with the coordinates ``mask`` (T, nv) zeroes removed (joints at a bound)."""
+        return RegularisationColumns(self.name, self.columns * mask[:, :, None], self.upper, self.references)
+
+
+def regularisation_columns(motion: Motion, pool: TaskPool) -> RegularisationColumns | None:
+    """The regressors of ``pool``'s regularisation along ``motion`` (None if the pool declares none)."""
+    reg: Regularisation | None = pool.regularisation
+    if reg is None:
+        return None
+    robot = pool.robot
+    conf = Configuration(robot, motion.configurations[0])
+    jac = reg.task.compute_jacobian(conf)  # constant: a selection of joint coordinates
+    q_a = motion.configurations[:, reg.task.q_indices]  # (T, n_a)
+    free = motion.velocities - motion.velocities @ (jac.T @ jac)  # F = (I − J_pᵀ J_p) q̇
+    columns, references, seen = [free], [], []
+    for ref in reg.references:
+        target = q_a[0] if ref == FIRST_SAMPLE else np.asarray(robot.model.referenceConfigurations[ref])[reg.task.q_indices]
+        if any(np.max(np.abs(target - other)) < SAME_POSTURE_RAD for other in seen):
+            continue
+        seen.append(target)
+        columns.append(-(q_a - target) @ jac)  # −J_pᵀ e_p (T, nv)
+        references.append(ref)
+    upper = np.array([1.0] + [np.inf] * len(references))
+    return RegularisationColumns(reg.name, np.stack(columns, axis=2), upper, tuple(references))
+
+
+def describe(columns: RegularisationColumns, coefficients: np.ndarray, contribution: float) -> dict:
+    """The JSON ``regularisation`` entry: the posture reference pulled toward most and its gain [1/s], and the
+    share of ∫‖q̇‖² dt the regularisation explains."""
+    gains = coefficients[1:]
+    k = int(np.argmax(gains)) if gains.size else 0
+    return {
+        "name": columns.name,
+        "reference": columns.references[k] if columns.references else None,
+        "gain": float(gains[k]) if gains.size else 0.0,
+        "share": float(contribution),
+    }
