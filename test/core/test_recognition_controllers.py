@@ -10,7 +10,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sot_sim.pink_motion import PinkMotion, PinkTaskSpec, pink_truth, simulate_pink
+from sot_sim.pink_motion import PinkMotion, PinkTaskSpec, simulate_pink
+from sot_sim.pink_random import pink_truth
 from sot_sim.scenarios import Scenario, TargetKind, TargetSpec, TaskSpec, load_scenarios, simulate_scenario
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
