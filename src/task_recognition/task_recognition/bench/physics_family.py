@@ -17,6 +17,9 @@ counted. ``info`` of each motion: ``tracking_rms_rad`` (measured − commanded d
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
+
 import numpy as np
 
 from ..config import config_file
@@ -40,20 +43,36 @@ class PhysicsMotions:
 
         paper = [(spec.name, {"scenario": spec.params["scenario"]}) for spec in PAPER.specs(count, seed)]
         random = [(f"random {k:03d}", {"index": k}) for k in range(count)]
+        # the settings of one motion are consecutive specs: a worker often gets them in turn (kinematic cache)
         return [MotionSpec(self.name, f"{servos} {name}", seed, {**params, "servos": servos, "section": section})
-                for servos, section in SERVO_SECTIONS.items() if servos in self.servos for name, params in paper + random]
+                for name, params in paper + random for servos, section in SERVO_SECTIONS.items() if servos in self.servos]
 
     def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion:
         from sot_sim.physics import track_scenario
 
-        run, motion = kinematic_motion(spec, pool)
+        key = json.dumps({k: v for k, v in spec.params.items() if k not in ("servos", "section")}, sort_keys=True)
+        run, kinematic = _cached_kinematic_motion(spec.seed, key, pool)
         tracked = track_scenario(run, pool.robot, str(spec.params["servos"]))
         translation, rotation = tracked.sole_motion["left_sole_link"]
-        motion.trajectory = tracked.trajectory
-        motion.excluded = "fell" if tracked.fell else None
-        motion.info = {"tracking_rms_rad": tracked.tracking_rms_rad, "left_sole_mm": 1e3 * translation,
-                       "left_sole_deg": float(np.degrees(rotation)), "torque_saturation_share": tracked.saturation_share}
-        return motion
+        info = {"tracking_rms_rad": tracked.tracking_rms_rad, "left_sole_mm": 1e3 * translation,
+                "left_sole_deg": float(np.degrees(rotation)), "torque_saturation_share": tracked.saturation_share}
+        return replace(kinematic, name=spec.name, trajectory=tracked.trajectory,
+                       excluded="fell" if tracked.fell else None, info=info)
+
+
+_KINEMATIC_CACHE: dict[tuple[int, str], tuple] = {}
+
+
+def _cached_kinematic_motion(seed: int, key: str, pool: TaskPool):
+    """:func:`kinematic_motion` of the motion ``key`` (its params without the servo setting), kept for the few
+    last motions of this process: the servo settings of one motion share its kinematic run and truth."""
+    if (seed, key) not in _KINEMATIC_CACHE:
+        if len(_KINEMATIC_CACHE) >= 3:
+            del _KINEMATIC_CACHE[next(iter(_KINEMATIC_CACHE))]
+        params = json.loads(key)
+        name = f"motion {params['scenario']}" if "scenario" in params else f"random {params['index']:03d}"
+        _KINEMATIC_CACHE[(seed, key)] = kinematic_motion(MotionSpec("physics", name, seed, params), pool)
+    return _KINEMATIC_CACHE[(seed, key)]
 
 
 def kinematic_motion(spec: MotionSpec, pool: TaskPool):
