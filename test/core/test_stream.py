@@ -375,3 +375,18 @@ def test_property_restart_anywhere_never_mixes_runs(cut: int, back_to_s: float) 
     last = motions(events)[-1]
     assert last.segment.end_s < first_run_s
     np.testing.assert_array_equal(last.segment.trajectory.positions, STREAM_REFERENCE.segment.trajectory.positions)
+
+
+def test_recording_that_begins_with_its_motion_is_analysed_with_a_warning_and_samples_reach_on_sample() -> None:
+    """Offline (recording_start): a bag cut at the motion's first sample gives the motion with a warning, not a
+    refusal; on_sample sees every complete sample once, in stamp order, in the settled joint order."""
+    stream = motion_stream(seed=18)
+    msgs = split(stream, [[0, 1, 2], [3, 4, 5, 6, 7]], np.random.default_rng(2), True)[2 * stream.onset_index:]
+    seen: list[int] = []
+    session = StreamSession(PARAMS, SEGMENTATION, "bag", recording_start=True,
+                            on_sample=lambda stamp, values: seen.append(stamp))
+    _, events = run(msgs, session)
+    (motion,) = motions(events)
+    assert any("no rest seen" in w for w in motion.warnings) and refusals(events) == []
+    assert seen == sorted(seen) == [int(t) for t in stream.stamps_ns[stream.onset_index:]]
+    assert sorted(session.joint_names) == sorted(stream.names) and session.repair_warnings() == []

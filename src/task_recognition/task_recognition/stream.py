@@ -39,7 +39,7 @@ from __future__ import annotations
 import bisect
 from collections import deque
 from dataclasses import dataclass, field, fields
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -172,10 +172,16 @@ class StreamSession:
         source: name of the stream in messages (e.g. the topic).
         required_joints: joints the pool needs; a motion of a stream lacking one is refused.
         use_base_pose: motions wait for base poses of their stamps (when the source publishes any).
+        recording_start: the stream is a recording that may begin with its motion (a bag cut at the motion's
+            first sample): the first motion is analysed with a warning instead of refused when no rest was seen
+            before it. Live streams leave it False.
+        on_sample: called with (stamp [ns], positions (n,) in :attr:`joint_names` order) for every complete sample,
+            in stamp order (offline readers that analyse a recording whole).
     """
 
     def __init__(self, params: StreamParams, segmentation: SegmentationParams, source: str = "joint stream",
-                 required_joints: Sequence[str] = (), use_base_pose: bool = False) -> None:
+                 required_joints: Sequence[str] = (), use_base_pose: bool = False, recording_start: bool = False,
+                 on_sample: Callable[[int, np.ndarray], None] | None = None) -> None:
         params.validate()
         segmentation.validate()
         self.params = params
@@ -183,6 +189,9 @@ class StreamSession:
         self.source = source
         self.required_joints = list(required_joints)
         self.use_base_pose = use_base_pose
+        self.recording_start = recording_start
+        self.on_sample = on_sample
+        self._motions_seen = 0  # motions that ended, refused or not (recording_start applies to the first)
         self.stats = StreamStats()
         self.segmenter: MotionSegmenter | None = None
         self.last_motion: MotionReady | None = None  # last motion handed out, for on-demand analysis
@@ -270,6 +279,24 @@ class StreamSession:
             self._notice("info", f"{self.source} stopped during a motion: motion ended", "stopped")
             self._close("stream_stopped")
         self._check_awaiting()
+
+    @property
+    def joint_names(self) -> list[str]:
+        """The joint set the stream settled on (columns of the samples), in first-seen order."""
+        return list(self._names)
+
+    def repair_warnings(self) -> list[str]:
+        """One line per kind of sample the stream lost or had repaired so far (empty if none)."""
+        stats = self.stats
+        lines = [f"{stats.lost} sample(s) missing from the stamps ({stats.gaps} gap(s))" if stats.lost else "",
+                 f"{stats.late} sample(s) arrived after the reorder window: dropped" if stats.late else "",
+                 f"{stats.incomplete} sample(s) lacked joints: dropped" if stats.incomplete else "",
+                 f"{stats.rejected} message(s) malformed (sizes, duplicated names, non-finite): dropped"
+                 if stats.rejected else "",
+                 f"{stats.duplicates} message(s) repeated joints of a stamp: first values kept"
+                 if stats.duplicates else "",
+                 f"the stream restarted {stats.restarts} time(s) (stamps went back)" if stats.restarts else ""]
+        return [line for line in lines if line]
 
     def take_events(self) -> list[Event]:
         """Events since the last call, in order."""
@@ -445,6 +472,8 @@ class StreamSession:
         self._feed_t.append(stamp_ns * 1e-9)
         self._feed_q.append(values)
         self.stats.samples += 1
+        if self.on_sample is not None:
+            self.on_sample(stamp_ns, values)
 
     def _count_gap(self, previous_ns: int, step_ns: int) -> None:
         period = self._period_ns
@@ -551,7 +580,9 @@ class StreamSession:
             self._on_segment(closed.segment)
 
     def _on_segment(self, segment: Segment) -> None:
-        vetted = self._vet(segment)
+        first = self._motions_seen == 0
+        self._motions_seen += 1
+        vetted = self._vet(segment, ignore_start=first and self.recording_start)
         if isinstance(vetted, MotionRefused):
             self._emit_refused(vetted)
             return
@@ -591,8 +622,9 @@ class StreamSession:
                             f"{self.segmentation.max_buffer_samples}): its beginning was dropped")
         if segment.end_reason not in ("settled", "buffer"):
             warnings.append(f"the motion ended by {segment.end_reason.replace('_', ' ')}, before it settled")
-        if segment.end_reason == "buffer" and not segment.rest_before:
-            warnings.append("whole buffer analysed on demand: the start of its motion may have been missed")
+        if not segment.rest_before:
+            warnings.append("no rest seen before the motion: analysed from the first sample received "
+                            "(its start may have been missed)")
         return warnings
 
     def _refuse(self, reason: str, start_s: float, end_s: float, samples: int) -> None:
