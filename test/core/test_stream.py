@@ -390,3 +390,18 @@ def test_recording_that_begins_with_its_motion_is_analysed_with_a_warning_and_sa
     assert any("no rest seen" in w for w in motion.warnings) and refusals(events) == []
     assert seen == sorted(seen) == [int(t) for t in stream.stamps_ns[stream.onset_index:]]
     assert sorted(session.joint_names) == sorted(stream.names) and session.repair_warnings() == []
+
+
+def test_a_publisher_lagging_the_other_by_more_than_the_reorder_window_is_still_merged() -> None:
+    """Arms+head messages arrive 50 ms after legs+torso (5× the reorder window, under merge_wait_s): every sample
+    is still merged, the motion is the clean one, nothing dropped."""
+    stream = motion_stream(seed=19)
+    msgs = split(stream, [[0, 1, 2], [3, 4, 5, 6, 7]], np.random.default_rng(3), False)
+    for msg in msgs:
+        if "joint_3" in msg.names:
+            msg.arrival_s += 0.05
+    msgs.sort(key=lambda m: m.arrival_s)
+    session, events = run(msgs)
+    (motion,) = motions(events)
+    assert_same_motion(motion, reference(stream))
+    assert session.stats.missing == 0

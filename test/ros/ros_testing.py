@@ -4,45 +4,32 @@ listener on the test's own ROS domain (``ros_env``)."""
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from task_recognition.processes import NodeProcess, node_command
+
 
 def start_node(module: str, env: dict[str, str], log: Path, args: list[str] | None = None,
-               ros_args: list[str] | None = None) -> subprocess.Popen:
+                ros_args: list[str] | None = None) -> NodeProcess:
     """``python -m module args --ros-args ros_args`` in its own process group, stdout+stderr to ``log``."""
-    command = [sys.executable, "-m", module, *(args or [])] + (["--ros-args", *ros_args] if ros_args else [])
-    handle = open(log, "w", encoding="utf-8")  # noqa: SIM115 - the child keeps it; closed with the process
-    return subprocess.Popen(command, env=env, stdout=handle, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+    return NodeProcess(module, node_command(module, *(ros_args or []), args=args or []), log).start(env)
 
 
-def stop(process: subprocess.Popen) -> int | None:
-    """SIGINT to the process group, then SIGKILL after 5 s; the exit code."""
-    if process.poll() is None:
-        try:
-            os.killpg(process.pid, signal.SIGINT)
-            process.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=5)
-        except ProcessLookupError:
-            pass
-    return process.returncode
+def stop(process: NodeProcess) -> int | None:
+    """SIGINT to the process group, then SIGTERM, then SIGKILL; the exit code."""
+    return process.stop()
 
 
 @contextmanager
-def nodes(*processes: subprocess.Popen) -> Iterator[tuple[subprocess.Popen, ...]]:
+def nodes(*processes: NodeProcess) -> Iterator[tuple[NodeProcess, ...]]:
     try:
         yield processes
     finally:
         for process in processes:
-            stop(process)
+            process.stop()
 
 
 class Listener:

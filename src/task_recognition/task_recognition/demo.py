@@ -18,92 +18,28 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
 
-DOMAIN_RANGE = (10, 101)  # valid Fast DDS domain ids on Linux include 0-101; tests and demos use 10..101
-
-
-@dataclass
-class Process:
-    """A started node: its command, its log file and its process (own session = own process group)."""
-
-    name: str
-    argv: list[str]
-    log_path: Path
-    popen: subprocess.Popen | None = None
-    log: IO | None = field(default=None, repr=False)
-
-    def start(self, env: dict[str, str], stdout: int | IO | None = None) -> None:
-        self.log = open(self.log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop()
-        self.popen = subprocess.Popen(self.argv, env=env, stdout=stdout if stdout is not None else self.log,
-                                      stderr=self.log, text=True, start_new_session=True)
-
-    def running(self) -> bool:
-        return self.popen is not None and self.popen.poll() is None
-
-    def stop(self) -> None:
-        """SIGINT (clean shutdown), then SIGTERM, then SIGKILL, each to the whole process group."""
-        if self.popen is not None and self.popen.poll() is None:
-            for sig, wait_s in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-                try:
-                    os.killpg(self.popen.pid, sig)
-                except ProcessLookupError:
-                    break
-                try:
-                    self.popen.wait(timeout=wait_s)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
-        if self.popen is not None:
-            try:  # children that outlived their leader (there should be none)
-                os.killpg(self.popen.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-        if self.log is not None:
-            self.log.close()
-
-    def tail(self, lines: int = 8) -> str:
-        try:
-            text = self.log_path.read_text(encoding="utf-8", errors="replace").splitlines()
-        except OSError:
-            return ""
-        return "\n".join(f"    {line}" for line in text[-lines:])
-
-
-def demo_environment() -> dict[str, str]:
-    """The caller's environment with localhost discovery and a domain id (kept if set, e.g. by make)."""
-    env = dict(os.environ)
-    domain = env.get("ROS_DOMAIN_ID", "")
-    if not domain.isdigit():
-        low, high = DOMAIN_RANGE
-        domain = str(low + os.getpid() % (high - low + 1))
-    env.update(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    return env
-
-
-def node_command(module: str, *ros_args: str, args: tuple[str, ...] = ()) -> list[str]:
-    command = [sys.executable, "-m", module, *args]
-    return command + (["--ros-args", *ros_args] if ros_args else [])
+from .processes import NodeProcess as Process
+from .processes import node_command, ros_environment
 
 
 def wait_for_graph(subscribers: dict[str, int], timeout_s: float, processes: list[Process]) -> list[str]:
     """Wait until every topic has its number of subscriptions on the graph; the topics still lacking them."""
     import rclpy
 
+    from .nodes.runner import lacking_subscribers
+
     rclpy.init(args=[])
     node = rclpy.create_node("demo_graph_probe")
     try:
         deadline = time.monotonic() + timeout_s
         while True:
-            lacking = [t for t, n in subscribers.items() if node.count_subscribers(t) < n]
+            lacking = lacking_subscribers(node, subscribers)
             dead = [p.name for p in processes if not p.running()]
             if not lacking or dead or time.monotonic() > deadline:
                 return lacking + [f"(process {name} exited)" for name in dead]
@@ -121,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep-logs", action="store_true", help="keep the node logs (else kept only on failure)")
     args = parser.parse_args(argv)
 
-    env = demo_environment()
+    env = ros_environment()
     logs = Path(tempfile.mkdtemp(prefix="task_recognition_demo_"))
     mocap = not args.no_mocap
     recognizers = ["/recognizer"] + (["/mocap/recognizer"] if mocap else [])

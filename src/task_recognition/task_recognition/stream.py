@@ -11,7 +11,8 @@ What it does with the stream, in order:
 2. **Merging.** Messages with the same stamp (within ``merge_tolerance_s``) that carry different joints are
    one sample (as ``joint_state_publisher`` merges sources: legs+torso and arms+head from two publishers). A
    sample is complete once it holds every joint of the set; an incomplete one is dropped and counted.
-3. **Order.** Samples are held for ``reorder_window_s`` of stamps, so a sample that arrives late by less than
+3. **Order.** Samples are held for ``reorder_window_s`` of stamps (one still lacking a part, and the stream's
+   first ones while the joint set is being learnt, up to ``merge_wait_s``), so a sample that arrives late by less than
    that is put back in its place. One older than what was already handed on is dropped and counted as late,
    unless the stream goes on from it: then the stream *restarted* (a bag played again, a new run, stamps
    back to 0) and the motion in progress is closed before the new run starts in an empty buffer. A single
@@ -45,6 +46,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .segmentation import MotionSegmenter, Segment, SegmentationParams
+from .trajectory import JointTrajectory
 
 NS = 1_000_000_000
 MAX_IDLE_STEP_S = 0.1  # idle time grows by at most this per poll (a stalled process polls late, not idle)
@@ -66,12 +68,15 @@ class StreamParams:
             idle time without messages [s].
         reorder_window_s: samples are held this long (stamps) to put late ones back in order [s].
         merge_tolerance_s: messages whose stamps differ by at most this are parts of one sample [s].
+        merge_wait_s: a sample lacking a part is held up to this long (stamps) for it, holding the later ones
+            back (a publisher that lags the others) [s].
         max_pending: at most this many samples are held at once (the oldest is handed on beyond it).
     """
 
     stream_timeout_s: float = 0.5
     reorder_window_s: float = 0.01
     merge_tolerance_s: float = 0.0005
+    merge_wait_s: float = 0.1
     max_pending: int = 10_000
 
     def validate(self, where: str = "stream") -> None:
@@ -79,6 +84,7 @@ class StreamParams:
             ("stream_timeout_s", self.stream_timeout_s > 0.0, "must be > 0 [s]"),
             ("reorder_window_s", self.reorder_window_s >= 0.0, "must be >= 0 [s]"),
             ("merge_tolerance_s", self.merge_tolerance_s >= 0.0, "must be >= 0 [s]"),
+            ("merge_wait_s", self.merge_wait_s >= self.reorder_window_s, "must be >= reorder_window_s [s]"),
             ("max_pending", self.max_pending >= 1, "must be >= 1"),
         ]
         for name, ok, rule in checks:
@@ -210,6 +216,7 @@ class StreamSession:
         self._feed_q: list[np.ndarray] = []
         self._steps: deque[int] = deque(maxlen=PERIOD_HISTORY)
         self._period_ns: int | None = None
+        self._steps_since_estimate = 0
         self._losses: deque[tuple[float, str, int]] = deque(maxlen=LOSS_HISTORY)  # (stamp s, kind, samples)
         self._missing_streak = 0
         self._missing_names: frozenset[str] = frozenset()
@@ -422,9 +429,16 @@ class StreamSession:
 
     # ------------------------------------------------------------------------------------ order and time
     def _release(self, upto_ns: int | None) -> None:
-        """Hand on the held samples stamped at or before ``upto_ns`` (all if None), in stamp order."""
+        """Hand on the held samples stamped at or before ``upto_ns`` (all if None), in stamp order. A sample still
+        waiting for a part blocks the ones after it until ``merge_wait_s`` of newer stamps have come."""
         n = len(self._names)
+        give_up = None if upto_ns is None or self._newest_ns is None else \
+            self._newest_ns - int(self.params.merge_wait_s * NS)
+        if self._released_ns is None and give_up is not None and self._pending and self._pending[0] > give_up:
+            return  # the stream's first samples: every publisher gets merge_wait_s to show its joints
         while self._pending and (upto_ns is None or self._pending[0] <= upto_ns):
+            if give_up is not None and self._held[self._pending[0]].filled < n and self._pending[0] > give_up:
+                break  # its other part may still come (a publisher that lags)
             stamp_ns = self._pending.pop(0)
             pending = self._held.pop(stamp_ns)
             if pending.filled < n:
@@ -485,8 +499,10 @@ class StreamSession:
                 self._loss(previous_ns + step_ns // 2, "lost", lost)
                 return  # a gap does not enter the period estimate
         self._steps.append(step_ns)
-        if len(self._steps) >= MIN_STEPS_FOR_GAPS and (period is None or len(self._steps) % 16 == 0):
+        self._steps_since_estimate += 1
+        if len(self._steps) >= MIN_STEPS_FOR_GAPS and (period is None or self._steps_since_estimate >= PERIOD_HISTORY):
             self._period_ns = int(np.median(np.fromiter(self._steps, dtype=np.int64)))
+            self._steps_since_estimate = 0
 
     def _restart_check(self, stamp_ns: int, key: tuple[str, ...], positions: np.ndarray) -> None:
         """A message older than what was handed on: late (dropped), or the first of a restarted stream."""
@@ -717,3 +733,20 @@ class StampPairs:
             if base_stamp < stamp_ns - self.tolerance_ns:
                 return None
         return None
+
+
+def decimated(trajectory: JointTrajectory, max_rate_hz: float) -> tuple[JointTrajectory, int]:
+    """Every k-th sample of ``trajectory`` so that its rate is at most ``max_rate_hz`` (0: no limit); (trajectory, k).
+
+    A 1 kHz stream carries five times the samples of the paper's 200 Hz for the same motion; the analysis needs
+    the motion, not the rate (exact samples stay exact), and its cost grows with the samples."""
+    if max_rate_hz <= 0.0 or trajectory.n_samples < 3:
+        return trajectory, 1
+    rate_hz = 1.0 / float(np.median(np.diff(trajectory.times_s)))
+    step = int(np.ceil(rate_hz / max_rate_hz - 1e-9))
+    if step <= 1:
+        return trajectory, 1
+    keep = slice(0, None, step)
+    base = None if trajectory.base_poses is None else trajectory.base_poses[keep]
+    return JointTrajectory(trajectory.times_s[keep], list(trajectory.joint_names), trajectory.positions[keep], base,
+                           trajectory.source), step

@@ -15,6 +15,8 @@ BENCHMARKS = {
     "speed": ("task_recognition.bench.speed", "analysis time of a 500-sample motion vs the Jacobian floor"),
     "ik": ("task_recognition.bench.ik", "mocap IK accuracy and time per frame, against pink"),
     "batch": ("task_recognition.bench.batch_speed", "wall time of `batch` on 40 bags, 1 worker vs 2"),
+    "soak": ("task_recognition.bench.soak", "a recognizer on a long 1 kHz JointState stream: loss, CPU, memory"),
+    "latency": ("task_recognition.bench.latency", "end of a motion to its published result, through DDS"),
 }
 
 

@@ -19,8 +19,8 @@ Outputs (results reliable + transient_local):
   pool needs missing) and for each flagged result; once a second the stream's counters (samples received,
   lost, late, incomplete), WARN while samples go missing.
 
-Callbacks run on one executor thread (rclpy's EventsExecutor); analyses on a worker thread, so samples keep
-being read during an analysis.
+Callbacks run on one executor thread (rclpy's EventsExecutor); analyses run in a worker process
+(:mod:`task_recognition.analysis_worker`), so samples keep being read, at 1 kHz, during an analysis.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -42,7 +43,8 @@ from ..config import resolve_config_path
 from ..errors import ConfigError, TaskRecognitionError
 from ..messages import pose_to_xyzquat, stamp_to_ns
 from ..pool import load_pool
-from ..reverse_control import RecognitionOptions, recognize
+from .. import analysis_worker
+from ..reverse_control import RecognitionOptions
 from ..results import Method, RecognitionResult
 from ..robot import RobotModel
 from ..segmentation import SegmentationParams
@@ -81,11 +83,18 @@ SPECS = [
               low=0.0, high=1.0),
     ParamSpec("merge_tolerance_s", float, "JointState parts whose stamps differ by at most this are one sample "
               "(split publishers) [s]", low=0.0, high=0.1),
+    ParamSpec("merge_wait_s", float, "a sample lacking a part is held up to this long (stamps) for it, holding the "
+              "later ones back (a publisher that lags) [s]", low=0.0, high=5.0),
     ParamSpec("queue_depth", int, "joint_states messages the middleware keeps while this node is busy",
               low=10, high=1_000_000, read_only=True),
     ParamSpec("max_buffer_samples", int, "capacity of the sample buffer; the oldest samples are dropped beyond it",
               low=10, high=10_000_000),
     ParamSpec("min_motion_samples", int, "motions with fewer samples are refused", low=3, high=10_000_000),
+    ParamSpec("max_analysis_rate_hz", float, "a motion sampled faster is analysed on every k-th sample, at most this "
+              "rate [Hz] (0: all samples; decimating exact simulated data changes its results)", low=0.0,
+              high=100_000.0),
+    ParamSpec("max_pending_analyses", int, "motions waiting for the analysis process at most; beyond, a motion is "
+              "refused (logged, /diagnostics WARN)", low=1, high=1000),
     ParamSpec("auto_analyze", bool, "analyse every motion when it ends (else only on ~/analyze)"),
     ParamSpec("use_base_pose", bool, "use the base placement on `base_pose` (else it is reconstructed from the "
               "support foot)", read_only=True),
@@ -94,7 +103,7 @@ SPECS = [
 ]
 SEGMENTATION_KEYS = ("speed_threshold", "settle_time_s", "speed_window_s", "pre_roll_s", "max_buffer_samples",
                      "min_motion_samples")
-STREAM_KEYS = ("stream_timeout_s", "reorder_window_s", "merge_tolerance_s")
+STREAM_KEYS = ("stream_timeout_s", "reorder_window_s", "merge_tolerance_s", "merge_wait_s")
 
 
 def segmentation_params(values: dict[str, Any]) -> SegmentationParams:
@@ -121,13 +130,16 @@ class RecognizerNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.values = declare_parameters(self, SPECS, config_name=NODE_NAME)
-        pool_path = resolve_config_path(self.values["pool_file"])
+        self.pool_path = pool_path = resolve_config_path(self.values["pool_file"])
         self.pool = load_pool(pool_path)
         self.get_logger().info(f"task pool {pool_path}: {', '.join(self.pool.names)}")
         self.source = self.resolve_topic_name("joint_states")
         self.session = self._new_session()
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="analysis")
+        self._worker = analysis_worker.start(pool_path)  # one process: analyses never stall the intake
+        self._publisher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="results")  # waits for the worker
         self._logged: dict[str, float] = {}
+        self._pending: list[Future] = []
+        self.backlog_refused = 0
         self._reported_missing = 0
         self.analyses = 0
 
@@ -181,7 +193,7 @@ class RecognizerNode(Node):
             if isinstance(event, MotionReady):
                 self._log("info", "segment", f"motion segmented: {_describe(event)}")
                 if self.values["auto_analyze"]:
-                    self._worker.submit(self.analyze, event)
+                    self._submit(event)
             elif isinstance(event, MotionRefused):
                 self._log("warn", "", event.reason)
                 self._diagnose(WARN, "motion refused", event.reason,
@@ -190,6 +202,19 @@ class RecognizerNode(Node):
                 self._log(event.level, event.key, event.text)
 
     # -------------------------------------------------------------------------------------------- analysis
+    def _submit(self, motion: MotionReady) -> None:
+        """Queue ``motion`` for analysis, unless the analysis process is that far behind (bounded backlog)."""
+        self._pending = [f for f in self._pending if not f.done()]
+        if len(self._pending) >= self.values["max_pending_analyses"]:
+            segment = motion.segment
+            reason = (f"motion {segment.start_s:.3f}-{segment.end_s:.3f} s not analysed: {len(self._pending)} motions "
+                      f"already wait for the analysis (max_pending_analyses={self.values['max_pending_analyses']})")
+            self._log("warn", "backlog", reason)
+            self._diagnose(WARN, "motion refused", reason, {"start_s": segment.start_s, "end_s": segment.end_s})
+            self.backlog_refused += 1
+            return
+        self._pending.append(self._publisher.submit(self.analyze, motion))
+
     def analyze(self, motion: MotionReady) -> tuple[bool, str]:
         """Run reverse control on ``motion`` and publish; (success, message) for the service."""
         segment = motion.segment
@@ -197,32 +222,39 @@ class RecognizerNode(Node):
             options = RecognitionOptions(method=Method(self.values["method"]),
                                          epsilon=self.values["epsilon"] if self.values["epsilon"] > 0 else None,
                                          skip_ms=self.values["skip_ms"])
-            started = time.perf_counter()
-            result = recognize(segment.trajectory, self.pool, options)
-            elapsed = time.perf_counter() - started
+            result, elapsed, step = self._worker.submit(analysis_worker.analyze, segment.trajectory, options,
+                                                        self.values["max_analysis_rate_hz"]).result()
         except TaskRecognitionError as err:
             self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: {err}")
             return False, f"analysis failed: {err}"
+        except BrokenProcessPool:
+            self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: the analysis "
+                                    "process died; starting a new one")
+            self._worker = analysis_worker.start(self.pool_path)
+            return False, "analysis failed: the analysis process died"
         except Exception as err:  # noqa: BLE001 - a node logs and keeps running
             self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: "
                                     f"{type(err).__name__}: {err}")
             return False, f"analysis failed: {type(err).__name__}: {err}"
         result.warnings.extend(motion.warnings)
         self.analyses += 1
-        self.publish_result(result, motion, elapsed)
+        self.publish_result(result, motion, elapsed, step)
         names = ", ".join(result.names) or "(none)"
         caveat = f" [{result_caveat(result)}]" if result_flagged(result) else ""
         self.get_logger().info(f"detected: {names} ({elapsed:.3f} s analysis){caveat}")
         return True, f"detected: {names} (motion {segment.start_s:.3f}-{segment.end_s:.3f} s, " \
                      f"{segment.n_samples} samples){caveat}"
 
-    def publish_result(self, result: RecognitionResult, motion: MotionReady, analysis_time_s: float) -> None:
-        """Every output of one result; stamped with the motion's last sample."""
+    def publish_result(self, result: RecognitionResult, motion: MotionReady, analysis_time_s: float,
+                       step: int = 1) -> None:
+        """Every output of one result (``step``: the analysis used every step-th sample); stamped with the motion's
+        last sample."""
         stamp = ns_to_stamp(motion.end_ns) if motion.end_ns is not None else self.get_clock().now().to_msg()
         self.detected_pub.publish(result_to_diagnostics(result, stamp, self.get_fully_qualified_name()))
         report = result.to_dict()
         report.update(segment=motion.segment.describe(), node=self.get_fully_qualified_name(),
-                      analysis_time_s=analysis_time_s, analysis=self.analyses, stream=self.session.stats.as_dict())
+                      analysis_time_s=analysis_time_s, analysis=self.analyses, analysed_every=step,
+                      stream=self.session.stats.as_dict())
         self.report_pub.publish(String(data=json.dumps(report)))
         try:  # the detected targets drawn for RViz / Foxglove, replacing the previous result's
             self.markers_pub.publish(result_marker_array(result, self.pool, motion.segment.trajectory,
@@ -239,7 +271,7 @@ class RecognizerNode(Node):
         elif isinstance(target, MotionRefused):
             response.success, response.message = False, target.reason
         else:
-            future: Future = self._worker.submit(self.analyze, target)
+            future: Future = self._publisher.submit(self.analyze, target)
             response.success, response.message = future.result()
         return response
 
@@ -270,6 +302,7 @@ class RecognizerNode(Node):
             self.get_logger().info(text)
 
     def close(self) -> None:
+        self._publisher.shutdown(wait=False, cancel_futures=True)
         self._worker.shutdown(wait=False, cancel_futures=True)
 
 

@@ -1,0 +1,48 @@
+"""Reverse control in a process of its own, for the recognizer node: an analysis (hundreds of ms of Python and
+pinocchio) then never holds the interpreter lock that the node's 1 kHz intake needs (a thread would: the stream
+would back up in the middleware and lose samples).
+
+The worker loads the pool once (:func:`load`, the process pool's initializer) and analyses trajectories sent to
+it (:func:`analyze`); it ignores Ctrl-C, which the node handles (it shuts the worker down). No ROS here.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+from .pool import TaskPool, load_pool
+from .results import RecognitionResult
+from .reverse_control import RecognitionOptions, recognize
+from .stream import decimated
+from .trajectory import JointTrajectory
+
+_POOL: TaskPool | None = None
+
+
+def load(pool_path: str) -> None:
+    """Initializer of the worker process: load the pool; leave Ctrl-C to the parent."""
+    global _POOL
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _POOL = load_pool(Path(pool_path))
+
+
+def analyze(trajectory: JointTrajectory, options: RecognitionOptions,
+            max_rate_hz: float = 0.0) -> tuple[RecognitionResult, float, int]:
+    """(result, analysis time [s], k) of ``trajectory`` analysed on every k-th sample (:func:`decimated`)."""
+    if _POOL is None:
+        msg = "analysis worker used before load()"
+        raise RuntimeError(msg)
+    started = time.perf_counter()
+    trajectory, step = decimated(trajectory, max_rate_hz)
+    result = recognize(trajectory, _POOL, options)
+    return result, time.perf_counter() - started, step
+
+
+def start(pool_path: Path) -> ProcessPoolExecutor:
+    """One worker process (spawned: a fresh interpreter, nothing of the parent's threads) with the pool loaded."""
+    return ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"), initializer=load,
+                               initargs=(str(pool_path),))

@@ -1,0 +1,209 @@
+"""The live benchmarks' harness: a recognizer process fed by a :mod:`~task_recognition.bench.live_stream`
+process over real DDS, watched by a listener in this process.
+
+What is measured, on the recognizer process only (``/proc``: Linux):
+
+* ``cpu_share``: its CPU time (user + system, every thread, its analysis process included: intake,
+  segmentation, analyses) over the wall time of the stream, as a share of one core;
+* ``rss_mb``: its resident memory at given minutes of the stream;
+* ``received``: JointState messages it took in; ``lost``: samples published but never handed to its segmenter
+  (dropped in the middleware, late, incomplete: published − its ``samples`` counter);
+* per result: which paper motion it belongs to (its header stamp = the motion's last sample), whether its set is
+  the truth, and its latency = arrival of the result here − publication of that last sample (same machine clock).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..processes import NodeProcess, node_command, ros_environment
+
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+RESULT_GRACE_S = 15.0  # after the stream ends, results may still come for this long
+
+
+def _stat(pid: int) -> list[str]:
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
+def process_tree(pid: int) -> list[int]:
+    """``pid`` and its descendants (the recognizer's analysis worker)."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int(_stat(int(entry.name))[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    tree, frontier = [pid], [pid]
+    while frontier:
+        children = [child for child, parent in parents.items() if parent in frontier]
+        tree += children
+        frontier = children
+    return tree
+
+
+def cpu_seconds(pids: list[int]) -> float:
+    """User + system CPU time of processes ``pids`` (all their threads) [s]."""
+    total = 0.0
+    for pid in pids:
+        try:
+            fields = _stat(pid)
+            total += (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+        except (OSError, IndexError, ValueError):
+            continue
+    return total
+
+
+def rss_mb(pids: list[int]) -> float:
+    """Resident memory of processes ``pids`` [MB]."""
+    total = 0
+    for pid in pids:
+        try:
+            total += next(int(line.split()[1]) for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+                          if line.startswith("VmRSS:"))
+        except (OSError, StopIteration, ValueError):
+            continue
+    return total / 1024.0
+
+
+@dataclass
+class Result:
+    """One result as the listener saw it."""
+
+    end_ns: int  # header stamp: the motion's last sample
+    names: list[str]
+    arrival_ns: int
+    report: dict = field(default_factory=dict)
+
+
+@dataclass
+class LiveRun:
+    """What one run gave (see the module docstring)."""
+
+    rate_hz: float
+    seconds: float
+    published: int  # samples published
+    stream: dict  # the recognizer's stream counters at the end
+    results: list[Result]
+    motions: list[dict]  # schedule of the paper motions
+    stamps: np.ndarray  # (N,) [ns]
+    publish_ns: np.ndarray  # (N,) wall time of each publication [ns]
+    cpu_share: float
+    rss_mb: dict[float, float]  # minute → MB
+    refusals: int
+    intake_only: bool = False
+
+    def matched(self) -> list[tuple[dict, Result | None]]:
+        """Each paper motion with the result whose motion ended inside it (its hold included), if any."""
+        hold_ns = int(1.0e9)
+        out = []
+        for motion in self.motions:
+            inside = [r for r in self.results if motion["start_ns"] <= r.end_ns <= motion["end_ns"] + hold_ns]
+            out.append((motion, inside[0] if inside else None))
+        return out
+
+    def latencies_ms(self) -> np.ndarray:
+        """Latency of every result whose last sample was published here [ms]."""
+        index = {int(s): int(p) for s, p in zip(self.stamps, self.publish_ns)}
+        return np.array([(r.arrival_ns - index[r.end_ns]) * 1e-6 for r in self.results if r.end_ns in index])
+
+
+def run_live(rate_hz: float, seconds: float, domain: int | None = None, marks_min: tuple[float, ...] = (),
+             recognizer_args: tuple[str, ...] = (), progress=None) -> LiveRun:
+    """Stream ``seconds`` of paper motions at ``rate_hz`` into a recognizer; measure it."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    env = ros_environment(domain)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    work = Path(tempfile.mkdtemp(prefix="task_recognition_live_"))
+    recognizer = NodeProcess("recognizer", node_command(
+        "task_recognition.nodes.recognizer", "-p", "use_base_pose:=false", "-p", f"queue_depth:={int(5 * rate_hz)}",
+        *recognizer_args), work / "recognizer.log")
+    source = NodeProcess("stream", node_command("task_recognition.bench.live_stream", args=[
+        str(work), "--rate", str(rate_hz), "--seconds", str(seconds)]), work / "stream.log")
+    results: list[Result] = []
+    reports: dict[int, dict] = {}
+    stream_stats: dict = {}
+    refusals = 0
+    rclpy.init()
+    node = rclpy.create_node("bench_live_listener")
+    from ..nodes.qos import LATCHED_QOS
+
+    def on_report(msg: String) -> None:
+        doc = json.loads(msg.data)
+        reports[int(doc.get("analysis", 0))] = doc
+
+    def on_detected(msg: DiagnosticArray) -> None:
+        from ..messages import stamp_to_ns
+        from ..nodes.conversions import diagnostics_to_names
+
+        results.append(Result(stamp_to_ns(msg.header.stamp), diagnostics_to_names(msg), time.time_ns()))
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        nonlocal refusals
+        for status in msg.status:
+            if status.name.endswith(": joint_states"):
+                stream_stats.update({kv.key: int(kv.value) for kv in status.values})
+            elif status.name.endswith(": motion refused"):
+                refusals += 1
+
+    deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(String, "/recognizer/report", on_report, LATCHED_QOS)
+    node.create_subscription(DiagnosticArray, "/recognizer/detected_tasks", on_detected, LATCHED_QOS)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, deep)
+    rss: dict[float, float] = {}
+    try:
+        recognizer.start(env)
+        source.start(env)
+        schedule_file = work / "schedule.json"
+        while not schedule_file.is_file():  # written when the stream starts
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if not (source.running() and recognizer.running()):
+                msg = f"live benchmark: a process ended before the stream started:\n{source.tail()}\n{recognizer.tail()}"
+                raise RuntimeError(msg)
+        started = time.monotonic()
+        pids = process_tree(recognizer.pid)
+        cpu_start = cpu_seconds(pids)
+        marks = sorted(marks_min)
+        while source.running():
+            rclpy.spin_once(node, timeout_sec=0.05)
+            minutes = (time.monotonic() - started) / 60.0
+            while marks and minutes >= marks[0]:
+                rss[marks.pop(0)] = rss_mb(pids)
+            if progress is not None:
+                progress(minutes, len(results))
+        wall = time.monotonic() - started
+        cpu = cpu_seconds(pids) - cpu_start
+        schedule = json.loads(schedule_file.read_text())
+        deadline = time.monotonic() + RESULT_GRACE_S
+        last_change, count = time.monotonic(), len(results)
+        while time.monotonic() < deadline:  # the last samples and analyses are still on their way
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if len(results) != count:
+                last_change, count = time.monotonic(), len(results)
+            if stream_stats.get("messages", 0) >= schedule["samples"] and time.monotonic() - last_change > 4.0:
+                break
+        for mark in marks:  # the stream was shorter than the mark: the last value
+            rss[mark] = rss_mb(pids)
+        published = np.load(work / "published.npz")
+    finally:
+        source.stop()
+        recognizer.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    for k, result in enumerate(results):
+        result.report = reports.get(k + 1, {})
+    return LiveRun(rate_hz, seconds, int(published["stamps"].size), stream_stats, results, schedule["motions"],
+                   published["stamps"], published["published"], cpu / wall, rss, refusals,
+                   "auto_analyze:=false" in recognizer_args)
