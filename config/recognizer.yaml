@@ -13,7 +13,7 @@
     stream_timeout_s: 0.5          # [s] a motion ends after this long without samples (stamps / idle)
     reorder_window_s: 0.01         # [s] late samples within this (stamps) are put back in order
     merge_tolerance_s: 0.0005      # [s] JointState parts this close in stamp are one sample (split publishers)
-    merge_wait_s: 0.1              # [s] a sample lacking a part waits this long (stamps) for it (a lagging publisher)
+    merge_wait_s: 0.3              # [s] a sample lacking a part waits this long (stamps) for it (lagging publisher, DDS resend)
     queue_depth: 5000              # joint_states messages kept by the middleware while busy (5 s at 1 kHz)
     max_buffer_samples: 20000      # 100 s at 200 Hz
     min_motion_samples: 20         # shorter motions are refused (one line + /diagnostics WARN)

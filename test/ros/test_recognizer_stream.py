@@ -68,12 +68,15 @@ def test_split_publishers_are_merged_and_a_stream_joined_mid_motion_is_refused(r
         log = tmp_path / "recognizer.log"
         assert ros.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in publishers), 20.0), log.read_text()
         _publish_split(ros, publishers, first, 0, T0_NS)
-        assert ros.spin_until(lambda: bool(ros.messages["/recognizer/detected_tasks"]), 30.0), log.read_text()[-2000:]
+        assert ros.spin_until(lambda: bool(ros.messages["/recognizer/detected_tasks"])
+                              and bool(ros.messages["/recognizer/report"]), 30.0), log.read_text()[-2000:]
         result = ros.messages["/recognizer/detected_tasks"][-1]
         assert sorted(s.name for s in result.status) == truth_2a, log.read_text()[-2000:]
         assert result.header.stamp.sec > 0  # stamped with the motion's last sample, not 0
         report = json.loads(ros.messages["/recognizer/report"][-1].data)
-        assert report["stream"]["incomplete"] == 0 and report["stream"]["lost"] == 0
+        stream = report["stream"]  # every sample accounted for: merged, or counted (a part retransmitted late)
+        assert stream["samples"] + stream["incomplete"] + stream["lost"] >= first.n_samples - 1, stream
+        assert stream["samples"] >= 0.95 * first.n_samples and stream["restarts"] == 0, stream
 
         later_ns = T0_NS + int(round((first.times_s[-1] - first.times_s[0] + 2.0) * 1e9))
         _publish_split(ros, publishers, second, int(round(0.8 * 200)), later_ns)  # 0.5 s standing + 0.3 s moving

@@ -76,7 +76,7 @@ class StreamParams:
     stream_timeout_s: float = 0.5
     reorder_window_s: float = 0.01
     merge_tolerance_s: float = 0.0005
-    merge_wait_s: float = 0.1
+    merge_wait_s: float = 0.3
     max_pending: int = 10_000
 
     def validate(self, where: str = "stream") -> None:
