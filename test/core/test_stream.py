@@ -277,7 +277,7 @@ def test_analysis_after_a_joint_name_change_is_not_the_previous_robots_motion() 
     b.names = [f"other_{k}" for k in range(len(b.names))]
     session, events = run(messages(a))
     assert len(motions(events)) == 1 and session.analysis_target() is motions(events)[0]
-    for count in (5, 150):
+    for count in (5, 400):
         run(messages(b)[:count], session, polls_after_s=0.0)
         target = session.analysis_target()
         if target is None:  # B's samples are still being sorted out (A's joints missing): nothing yet
