@@ -27,7 +27,7 @@ def motion():
 
 
 def paper_motion():
-    """Motion 2b: (trajectory, ground truth, its most moving joint)."""
+    """Motion 2b, rest lead-in included: (trajectory, ground truth, its most moving joint)."""
     trajectory = read_trajectory(SOURCE)
     truth = read_ground_truth(SOURCE)
     moving = trajectory.joint_names[int(np.argmax(np.ptp(trajectory.positions, axis=0)))]
@@ -160,9 +160,12 @@ def test_one_bad_base_pose_is_detected_and_its_sample_dropped(tmp_path, motion, 
 
 @pytest.mark.parametrize("samples", [40, 100])
 def test_short_exact_motions_are_not_taken_for_noisy_data(tmp_path, motion, capsys, samples):
-    """The first 40 or 100 samples of 2b are still exact data: the quintic noise estimate does not read the
-    curvature as noise (the cubic one did, and found an extra `chest`)."""
-    code, report, err = analyze(capsys, str(write_bag(tmp_path / "short", motion, samples=samples)))
+    """The first 40 or 100 samples of the 2b motion (after its rest lead-in) are still exact data: the quintic
+    noise estimate does not read the curvature as noise (the cubic one did, and found an extra `chest`)."""
+    trajectory = motion[0]
+    onset = int(np.argmax(np.any(trajectory.positions != trajectory.positions[0], axis=1))) - 1
+    short = (trajectory.slice(onset), *motion[1:])
+    code, report, err = analyze(capsys, str(write_bag(tmp_path / "short", short, samples=samples)))
     assert code == 0, err
     assert sorted(t["name"] for t in report["tasks"]) == truth_names(motion)
 
@@ -227,17 +230,17 @@ def test_a_damaged_bag_is_refused_and_salvaged_on_request_past_the_damaged_chunk
     code, report, err = analyze(capsys, str(bag), "--salvage")
     assert code == 0, err
     assert any("damaged chunk(s)" in w and "skipped" in w for w in report["warnings"]), report["warnings"]
-    assert any("salvaged" in w and "of 601 messages" in w for w in report["warnings"]), report["warnings"]
-    assert 300 < report["samples"] < 600  # the chunks after the damaged one were read
+    assert any("salvaged" in w and "of 701 messages" in w for w in report["warnings"]), report["warnings"]
+    assert 300 < report["samples"] < 650  # the chunks after the damaged one were read
 
 
 def test_a_bag_whose_metadata_counts_more_messages_than_it_holds_is_refused(tmp_path, motion, capsys):
     """Messages lost without a CRC to tell (e.g. a bag cut and re-indexed): the counts against metadata.yaml."""
     bag = write_bag(tmp_path / "bag", motion)
     meta = bag / "metadata.yaml"
-    meta.write_text(meta.read_text().replace("message_count: 601", "message_count: 700", 1))
+    meta.write_text(meta.read_text().replace("message_count: 701", "message_count: 800", 1))
     code, _, err = analyze(capsys, str(bag))
-    assert_one_line(code, err, "damaged", "601 of 700 messages", "--salvage")
+    assert_one_line(code, err, "damaged", "701 of 800 messages", "--salvage")
 
 
 def test_bags_are_written_with_crcs_qos_profiles_and_the_ros_distro(tmp_path, motion):

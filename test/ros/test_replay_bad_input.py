@@ -28,7 +28,7 @@ def test_a_bag_damaged_at_35_percent_is_played_as_far_as_it_reads_then_exit_2_sa
     done = run_replay(ros_env, str(bag), "--rate", "20", "--wait-subscribers", "0")
     assert done.returncode == 2, done.stderr
     text = done.stdout + done.stderr
-    assert "damaged" in text and "checksum" in text and "of 601 messages" in text, text
+    assert "damaged" in text and "checksum" in text and "of 701 messages" in text, text
     assert "Traceback" not in text
 
 

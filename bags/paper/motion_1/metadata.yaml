@@ -3,42 +3,87 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 3000000000
+    nanoseconds: 3500000000
   files:
   - duration:
-      nanoseconds: 3000000000
-    message_count: 1203
+      nanoseconds: 3500000000
+    message_count: 1403
     path: motion_1.mcap
     starting_time:
-      nanoseconds_since_epoch: 1700000000000000000
-  message_count: 1203
+      nanoseconds_since_epoch: 1699999999500000000
+  message_count: 1403
   relative_file_paths:
   - motion_1.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1700000000000000000
+    nanoseconds_since_epoch: 1699999999500000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 1
     topic_metadata:
       name: /ground_truth
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 601
+  - message_count: 701
     topic_metadata:
       name: /joint_states
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1000
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 601
+  - message_count: 701
     topic_metadata:
       name: /base_pose
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1000
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 

@@ -26,8 +26,10 @@ from task_recognition.progress import progress_bar, set_quiet
 from task_recognition.config import config_file
 
 from .scenarios import ScenarioRun, load_scenarios, simulate_scenario
+from .standing import stand_before
 
 T0_NS = 1_700_000_000 * 1_000_000_000  # [ns] stamp of every motion's first sample
+LEAD_IN_S = 0.5  # [s] standing still before the motion (as sot_sim_node's lead_in_s)
 REPO_BAGS = Path(__file__).resolve().parents[3] / "bags" / "paper"
 
 
@@ -46,12 +48,15 @@ def bag_directory(out: Path, scenario_id: str) -> Path:
     return Path(out) / f"motion_{scenario_id}"
 
 
-def write_run(run: ScenarioRun, path: Path, joint_names: list[str], storage: str = "mcap", t0_ns: int = T0_NS) -> int:
-    """Write one simulated motion (ground truth first, then every sample); returns the number of samples."""
-    trajectory = run.trajectory(joint_names)
+def write_run(run: ScenarioRun, path: Path, joint_names: list[str], storage: str = "mcap", t0_ns: int = T0_NS,
+              lead_in_s: float = LEAD_IN_S) -> int:
+    """Write one simulated motion (ground truth first, then every sample), preceded by ``lead_in_s`` of the robot
+    standing still at its initial configuration (stamped before ``t0_ns``, the motion's first sample: a recording
+    starts before the motion, so its onset is seen); returns the number of samples."""
+    trajectory, velocities = stand_before(run.trajectory(joint_names), run.joint_velocities(), lead_in_s)
     with BagWriter(path, storage=storage, overwrite=True) as bag:
-        bag.write_ground_truth(t0_ns, run.ground_truth_dict())
-        bag.write_trajectory(trajectory, t0_ns, velocities=run.joint_velocities())
+        bag.write_ground_truth(t0_ns + int(round(trajectory.times_s[0] * 1e9)), run.ground_truth_dict())
+        bag.write_trajectory(trajectory, t0_ns, velocities=velocities)
     return trajectory.n_samples
 
 
@@ -62,6 +67,7 @@ def record(
     duration_s: float | None = None,
     rate_hz: float | None = None,
     scenarios_file: Path | None = None,
+    lead_in_s: float = LEAD_IN_S,
 ) -> list[RecordedBag]:
     """Simulate ``scenario_ids`` (default: every scenario of the file) and write one bag per scenario."""
     scenarios = load_scenarios(scenarios_file or config_file("scenarios.yaml"))
@@ -78,7 +84,7 @@ def record(
                 msg = f"scenario {scenario.id}: the simulation diverged ({err})"
                 raise SolverError(msg) from err
             path = bag_directory(out, scenario.id)
-            samples = write_run(run, path, pool.robot.actuated_joints, storage)
+            samples = write_run(run, path, pool.robot.actuated_joints, storage, lead_in_s=lead_in_s)
             size = sum(f.stat().st_size for f in path.iterdir())
             recorded.append(RecordedBag(scenario.id, path, samples, size))
             bar.update(1)
@@ -114,6 +120,8 @@ def parser(prog: str, default_out: Path) -> argparse.ArgumentParser:
     p.add_argument("--storage", choices=STORAGES, default="mcap", help="bag storage (default: mcap)")
     p.add_argument("--duration", type=_positive, default=None, help="motion duration [s] (default: the scenario's)")
     p.add_argument("--rate", type=_positive, default=None, help="sampling rate [Hz] (default: the scenario's)")
+    p.add_argument("--lead-in", type=float, default=LEAD_IN_S, metavar="S",
+                   help="standing still before the motion [s] (default %(default)s; 0: the bag starts moving)")
     p.add_argument("--scenarios-file", type=Path, default=None,
                    help="scenario file (default: share/sot_sim/config/scenarios.yaml or the repository's config/)")
     p.add_argument("--mocap", action="store_true",
@@ -138,7 +146,10 @@ def main(argv: list[str] | None = None, prog: str = "record_all", default_out: P
         return mocap_main([*args.scenarios, "--out", str(out), "--seed", str(args.seed)])
     args.out = args.out if args.out is not None else default_out
     try:
-        recorded = record(args.scenarios, args.out, args.storage, args.duration, args.rate, args.scenarios_file)
+        if not args.lead_in >= 0.0:
+            raise ConfigError(f"--lead-in must be >= 0, got {args.lead_in}")
+        recorded = record(args.scenarios, args.out, args.storage, args.duration, args.rate, args.scenarios_file,
+                          args.lead_in)
     except TaskRecognitionError as err:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2

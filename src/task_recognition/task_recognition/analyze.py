@@ -12,13 +12,14 @@ import argparse
 import json
 from pathlib import Path
 
-from .bag import BASE_POSE_TOPIC, JOINT_STATES_TOPIC, read_ground_truth, read_trajectory
+from .bag import BASE_POSE_TOPIC, JOINT_STATES_TOPIC, read_ground_truth
 from .config import config_file
 from .errors import ConfigError
 from .pool import TaskPool, load_pool
+from .recording import analyze_recording
 from .results import Method, RecognitionResult
-from .reverse_control import RecognitionOptions, recognize
-from .trajectory import JointTrajectory
+from .reverse_control import RecognitionOptions
+from .segmentation import SegmentationParams
 
 
 def analyze_bag(
@@ -27,29 +28,16 @@ def analyze_bag(
 ) -> RecognitionResult:
     """Recognise the tasks of the recording ``bag`` among ``pool``: what ``task-recognition analyze`` prints.
 
-    The JointState messages are read for the robot's joints (split messages merged by stamp, duplicates and
-    impossible samples dropped, see :mod:`task_recognition.joint_samples`); what was repaired or dropped is
-    in the result's ``warnings``. A damaged bag is a :class:`~task_recognition.errors.BagError` unless
-    ``salvage``, which analyses what is readable and says how much. Every failure is a one-line
-    :class:`~task_recognition.errors.TaskRecognitionError` (picklable: safe to call from Dask workers).
+    The bag is streamed (memory bounded whatever its length) and cut into motions by the live segmenter
+    (:mod:`task_recognition.recording`): a recording of one motion gives one result, a longer one a result per
+    motion in ``segments`` with their union on top. The JointState messages are read for the robot's joints
+    (split messages merged by stamp, duplicates and impossible samples dropped, see
+    :mod:`task_recognition.joint_samples`); what was repaired or dropped is in the result's ``warnings``. A
+    damaged bag is a :class:`~task_recognition.errors.BagError` unless ``salvage``, which analyses what is
+    readable and says how much. Every failure is a one-line :class:`~task_recognition.errors.TaskRecognitionError`
+    (picklable: safe to call from Dask workers).
     """
-    return analyze_trajectory(read_bag_trajectory(bag, pool, topic, base_topic, salvage), pool, options)
-
-
-def read_bag_trajectory(
-    bag: str | Path, pool: TaskPool, topic: str = JOINT_STATES_TOPIC, base_topic: str | None = BASE_POSE_TOPIC, salvage: bool = False,
-) -> JointTrajectory:
-    """The joint trajectory of ``bag`` that :func:`analyze_bag` recognises (with its repair ``warnings``)."""
-    robot = pool.robot
-    return read_trajectory(bag, topic=topic, base_topic=base_topic or None, robot_joints=robot.actuated_joints,
-                           velocity_limits=robot.velocity_limits(), salvage=salvage)
-
-
-def analyze_trajectory(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
-    """:func:`recognize`, with what reading the trajectory repaired or dropped first in the warnings."""
-    result = recognize(trajectory, pool, options)
-    result.warnings = list(trajectory.warnings) + list(result.warnings)
-    return result
+    return analyze_recording(bag, pool, options, topic, base_topic, salvage).result
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,6 +55,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write Fig. 6/7-style PNG plots to DIR")
     parser.add_argument("--html", type=Path, default=None, metavar="OUT", help="write a self-contained HTML report (3D replay, tasks, figures) to OUT")
     return parser
+
+
+def format_report(result: RecognitionResult, truth: dict | None) -> str:
+    """The table of one motion (:func:`format_table`), or for a recording cut into motions one block per motion
+    (its start and end, its table, its verdict and warnings), then the union and the recording's warnings."""
+    if not result.segments:
+        return format_table(result, truth)
+    blocks = [f"recording: {result.duration_s:.3f} s, {len(result.segments)} motions, method {result.method.value}"]
+    for k, segment in enumerate(result.segments, start=1):
+        blocks.append(f"\nmotion {k}: {segment.start_s:.3f}–{segment.end_s:.3f} s\n"
+                      + format_table(segment.result, None))
+    union = ", ".join(result.names) or "none"
+    explained = sum(s.result.explained for s in result.segments)
+    blocks.append(f"\nall motions: {union}; {explained} of {len(result.segments)} explained by the pool"
+                  + "".join(f"\nwarning: {line}" for line in result.warnings))
+    return "\n".join(blocks)
 
 
 def format_table(result: RecognitionResult, truth: dict | None) -> str:
@@ -113,8 +117,9 @@ def main(argv: list[str]) -> int:
         raise ConfigError(msg)
     pool = load_pool(args.pool if args.pool is not None else config_file("task_pool.yaml"))
     options = RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms)
-    trajectory = read_bag_trajectory(args.bag, pool, topic=args.topic, base_topic=args.base_topic, salvage=args.salvage)
-    result = analyze_trajectory(trajectory, pool, options)
+    analysis = analyze_recording(args.bag, pool, options, topic=args.topic, base_topic=args.base_topic,
+                                 salvage=args.salvage)
+    result, trajectory = analysis.result, analysis.trajectory
     truth = read_ground_truth(args.bag, salvage=args.salvage)
     if args.plot is not None:
         from .plots import write_plots
@@ -125,11 +130,15 @@ def main(argv: list[str]) -> int:
     if args.html is not None:
         from .html_report import write_report
 
+        if trajectory is None:
+            msg = (f"--html: bag {args.bag} is too long for one page ({result.samples} samples analysed, at most "
+                   f"{SegmentationParams().max_buffer_samples} are kept); the JSON and the table have every motion")
+            raise ConfigError(msg)
         size = write_report(args.html, trajectory, result, pool, truth, title=str(args.bag))
         if not args.json:
             print(f"report: {args.html} ({size / 1e6:.2f} MB)")
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
-        print(format_table(result, truth))
+        print(format_report(result, truth))
     return 0

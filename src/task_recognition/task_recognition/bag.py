@@ -569,31 +569,37 @@ def read_trajectory(
             rows.append(value)
         else:
             base_by_stamp[stamp_ns] = value
-    if not stamps or len(stamps) < MIN_USABLE_SHARE * stream.stamps:
-        msg = f"bag {path}: {len(stamps)} of {stream.stamps} samples of {_absolute(topic)} usable ({stream.log.main_reason()})"
-        raise BagError(msg)
-    stamp_array = np.asarray(stamps, dtype=np.int64)
-    positions = np.asarray(rows, dtype=float)
-    base = None
-    if base_by_stamp:
-        has = np.array([int(s) in base_by_stamp for s in stamp_array])
-        missing = int((~has).sum())
-        if missing <= MAX_BASELESS_SHARE * stamp_array.size and has.sum() >= 3:
-            if missing:
-                first = float((stamp_array[~has][0] - stamp_array[0]) * 1e-9)
-                stream.log.add(f"samples dropped: no base pose of the same stamp on {_absolute(base_topic)}", first,
-                               count=missing)
-                stamp_array, positions = stamp_array[has], positions[has]
-            base = np.array([base_by_stamp[int(s)] for s in stamp_array])
-        else:
-            stream.log.add(f"base poses of {_absolute(base_topic)} not used: {missing} of {stamp_array.size} joint "
-                           "samples have none of the same stamp (base reconstructed from the support foot)")
+    stream.check_usable(len(stamps))
+    stamp_array, positions, base = pair_base_poses(np.asarray(stamps, dtype=np.int64), np.asarray(rows, dtype=float),
+                                                   base_by_stamp, stream.log, stream.base_topic)
     times_s = (stamp_array - stamp_array[0]).astype(float) * 1e-9  # exact to the ns, whatever the epoch
     try:
         return JointTrajectory(times_s, stream.joints, positions, base, source=f"bag {path}",
                                warnings=stream.log.warnings(), unknown_names=stream.unknown_names)
     except TaskRecognitionError as err:
         raise BagError(str(err)) from err
+
+
+def pair_base_poses(stamps_ns: np.ndarray, positions: np.ndarray, base_by_stamp: Mapping[int, np.ndarray],
+                    log: RepairLog, base_topic: str | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Joint samples with the base pose of their stamp: ``(stamps, positions, base poses or None)``.
+
+    Samples without a pose of their stamp are dropped (and counted in ``log``) when they are at most
+    :data:`MAX_BASELESS_SHARE` of them; beyond that no base pose is used (the support foot then defines the
+    base) and ``log`` says so. No pose is ever borrowed from another stamp."""
+    if not base_by_stamp:
+        return stamps_ns, positions, None
+    has = np.array([int(s) in base_by_stamp for s in stamps_ns], dtype=bool)
+    missing = int((~has).sum())
+    if missing > MAX_BASELESS_SHARE * stamps_ns.size or has.sum() < 3:
+        log.add(f"base poses of {base_topic} not used: {missing} of {stamps_ns.size} joint samples have none of "
+                "the same stamp (base reconstructed from the support foot)")
+        return stamps_ns, positions, None
+    if missing:
+        first = float((stamps_ns[~has][0] - stamps_ns[0]) * 1e-9)
+        log.add(f"samples dropped: no base pose of the same stamp on {base_topic}", first, count=missing)
+        stamps_ns, positions = stamps_ns[has], positions[has]
+    return stamps_ns, positions, np.array([base_by_stamp[int(s)] for s in stamps_ns])
 
 
 MIN_USABLE_SHARE = 0.5  # fewer usable samples than this share of the stamps: the recording is refused
@@ -623,12 +629,17 @@ class SampleStream:
         self.salvage = salvage
         self.read_counts: dict[str, int] = {}
         self.stamps = 0  # JointState stamps seen (usable or not)
-        self.unknown_names: list[str] = []  # JointState names that are not joints of the robot
+        self._assembler: JointStateAssembler | None = None
         self.expected_counts: dict[str, int] = {}
 
     @property
     def joints(self) -> list[str]:
         return list(self._joints or [])
+
+    @property
+    def unknown_names(self) -> list[str]:
+        """JointState names seen so far that are not joints of the robot (ignored)."""
+        return list(self._assembler.ignored) if self._assembler is not None else []
 
     def __iter__(self) -> Iterator[tuple[str, int, np.ndarray]]:
         with _Reader(self.path) as reader:
@@ -645,7 +656,7 @@ class SampleStream:
 
     def _samples(self, reader: "_Reader", wanted: list[str]) -> Iterator[tuple[str, int, np.ndarray]]:
         source = f"bag {self.path}"
-        assembler = JointStateAssembler(None, self.log, among=self.robot_joints)
+        assembler = self._assembler = JointStateAssembler(None, self.log, among=self.robot_joints)
         base_filter = None if self.velocity_limits is None else \
             SpikeFilter(base_step_check, self.log, "base poses", f"{source}: {self.base_topic}")
         joint_filter: SpikeFilter | None = None
@@ -695,7 +706,14 @@ class SampleStream:
         if self._joints is None:
             self._joints = list(assembler.joints or [])
         self.stamps = assembler.stamps
-        self.unknown_names = list(assembler.ignored)
+
+    def check_usable(self, samples: int) -> None:
+        """Refuse the recording (one-line BagError) when fewer than :data:`MIN_USABLE_SHARE` of its stamps gave
+        a usable sample: what is left would not be the recorded motion."""
+        if not samples or samples < MIN_USABLE_SHARE * self.stamps:
+            msg = (f"bag {self.path}: {samples} of {self.stamps} samples of {self.topic} usable "
+                   f"({self.log.main_reason()})")
+            raise BagError(msg)
 
     def _limits(self) -> np.ndarray:
         return np.array([float(self.velocity_limits.get(name, np.inf)) for name in self.joints])

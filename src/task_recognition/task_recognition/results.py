@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import Any
 
@@ -147,3 +147,38 @@ class SegmentResult:
             "unexplained_share": self.result.unexplained_share,
             "warnings": list(self.result.warnings),
         }
+
+
+def merge_segments(segments: list[SegmentResult], duration_s: float, warnings: list[str] | None = None) -> RecognitionResult:
+    """The top-level result of a recording cut into ``segments`` (CONTRACTS §1): ``tasks`` is the union of the
+    segments' tasks (each as in the first segment that detected it, numbered in that order), the integrals and
+    sample counts are the segments' sums, ``explained`` holds when every segment is explained, and ``warnings``
+    are the recording's own (``warnings``) plus one line counting the segments that carry warnings of their own.
+    ``residual_norms`` is empty: projections are per segment."""
+    if not segments:
+        msg = "merge_segments: no segment"
+        raise ValueError(msg)
+    union: dict[str, DetectedTask] = {}
+    for segment in segments:
+        for task in segment.result.tasks:
+            union.setdefault(task.name, task)
+    tasks = [replace(task, order=k) for k, task in enumerate(union.values(), start=1)]
+    flagged = [k for k, segment in enumerate(segments, start=1) if segment.result.warnings]
+    notes = list(warnings or [])
+    if flagged:
+        notes.append(f"{len(flagged)} of {len(segments)} segments carry warnings of their own (segments "
+                     + ", ".join(str(k) for k in flagged[:10]) + (", ..." if len(flagged) > 10 else "") + ")")
+    results = [segment.result for segment in segments]
+    return RecognitionResult(
+        method=results[0].method,
+        tasks=tasks,
+        motion_norm=float(sum(r.motion_norm for r in results)),
+        residual_norms=[],
+        final_residual=float(sum(r.final_residual for r in results)),
+        epsilon=float(sum(r.epsilon for r in results)),
+        samples=int(sum(r.samples for r in results)),
+        duration_s=float(duration_s),
+        explained=all(r.explained for r in results),
+        warnings=notes,
+        segments=list(segments),
+    )

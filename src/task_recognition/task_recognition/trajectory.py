@@ -92,15 +92,9 @@ def support_base_placement(robot: RobotModel, q: np.ndarray, support_frame_id: i
     return oMsupport * baseMsupport.inverse()
 
 
-def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_frame_id: int | None = None) -> np.ndarray:
-    """Configurations (T, nq) of ``trajectory`` on ``robot``.
-
-    Locked joints (``locked_joints`` of the robot description) the trajectory lacks keep their reference value;
-    a trajectory that lacks any joint the robot controls is refused (holding it at its reference value would
-    explain the motion of another robot), naming the missing joints. Without base poses on a free-flyer model, the base is placed so
-    that ``support_frame_id`` stays where it is in the reference configuration.
-    """
-    trajectory.validate(min_samples=1)  # one sample has a configuration too (a live follower)
+def require_joints(trajectory: JointTrajectory, robot: RobotModel) -> dict[str, int]:
+    """Column of each joint of ``trajectory``; a :class:`TrajectoryError` if it carries none of the robot's joints
+    or lacks one the robot controls (naming them, and the names it has that the robot does not)."""
     index = {name: k for k, name in enumerate(trajectory.joint_names)}
     present = [name for name in robot.actuated_joints if name in index]
     if not present:
@@ -114,6 +108,20 @@ def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_fr
         extra = f"; names the robot does not have: {', '.join(unknown[:4])}" if unknown else ""
         msg = f"{trajectory.source}: no positions of {len(missing)} joint(s) the robot controls: {shown}{extra}"
         raise TrajectoryError(msg)
+    return index
+
+
+def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_frame_id: int | None = None) -> np.ndarray:
+    """Configurations (T, nq) of ``trajectory`` on ``robot``.
+
+    Locked joints (``locked_joints`` of the robot description) the trajectory lacks keep their reference value;
+    a trajectory that lacks any joint the robot controls is refused (holding it at its reference value would
+    explain the motion of another robot), naming the missing joints. Without base poses on a free-flyer model, the base is placed so
+    that ``support_frame_id`` stays where it is in the reference configuration.
+    """
+    trajectory.validate(min_samples=1)  # one sample has a configuration too (a live follower)
+    index = require_joints(trajectory, robot)
+    present = [name for name in robot.actuated_joints if name in index]
     q = np.tile(robot.q_reference, (trajectory.n_samples, 1))
     q[:, robot.joint_q_indices(present)] = trajectory.positions[:, [index[name] for name in present]]
     if robot.free_flyer:

@@ -17,6 +17,7 @@ BENCHMARKS = {
     "batch": ("task_recognition.bench.batch_speed", "wall time of `batch` on 40 bags, 1 worker vs 2"),
     "soak": ("task_recognition.bench.soak", "a recognizer on a long 1 kHz JointState stream: loss, CPU, memory"),
     "latency": ("task_recognition.bench.latency", "end of a motion to its published result, through DDS"),
+    "recording": ("task_recognition.bench.recording", "peak memory and accuracy of analyze on a long recording"),
 }
 
 
