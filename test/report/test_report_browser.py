@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from PIL import Image
 
@@ -40,10 +41,12 @@ def _pane(browser) -> dict:
 
 
 def _shot_at(browser, t: float, tmp_path: Path, name: str) -> np.ndarray:
-    """The 3D pane after seeking to time ``t`` (and two rendered frames), as an RGB array."""
+    """The 3D canvas alone (legend and controls hidden) after seeking to time ``t`` and two rendered frames."""
+    browser.evaluate("for (const id of ['legend', 'controls']) document.getElementById(id).style.visibility = 'hidden'")
     browser.evaluate(f"reportSeek({t})")
     browser.evaluate("new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))")
     path = browser.screenshot((SHOTS or tmp_path) / f"{name}.png", clip=_pane(browser))
+    browser.evaluate("for (const id of ['legend', 'controls']) document.getElementById(id).style.visibility = ''")
     return np.asarray(Image.open(io.BytesIO(path.read_bytes())).convert("RGB"), dtype=int)
 
 
@@ -84,3 +87,75 @@ def test_figures_and_tables_are_shown(browser, report_page):
     assert len(sizes) == 10 and all(width >= 500 for width in sizes)  # Fig. 6 and nine Fig. 7/9 fits
     assert browser.evaluate("document.querySelectorAll('table.tasks tr').length") == 1 + len(result["tasks"])
     assert "explained" in browser.evaluate("document.getElementById('verdict').textContent")
+
+
+@pytest.fixture(scope="module")
+def segmented_page(pool, tmp_path_factory) -> Path:
+    """The page of motion 3b recognised as two segments: right_screw over [0, 1.5] s, gaze over [1.5, 3] s."""
+    import copy
+
+    from conftest import REPORT_BAG
+    from task_recognition.analyze import analyze_trajectory, read_bag_trajectory
+    from task_recognition.html_report import write_report
+    from task_recognition.results import SegmentResult
+
+    trajectory = read_bag_trajectory(REPORT_BAG, pool)
+    result = analyze_trajectory(trajectory, pool)
+    first, second = copy.deepcopy(result), copy.deepcopy(result)
+    first.tasks = [t for t in result.tasks if t.name == "right_screw"]
+    second.tasks = [t for t in result.tasks if t.name == "gaze"]
+    result.segments = [SegmentResult(0.0, 1.5, first), SegmentResult(1.5, trajectory.duration_s, second)]
+    path = tmp_path_factory.mktemp("segmented") / "segmented.html"
+    write_report(path, trajectory, result, pool)
+    return path, trajectory
+
+
+def _body_placements(pool, trajectory, t: float, names: list[str]) -> dict[str, pin.SE3]:
+    """pinocchio's placement of visual geometries at the sample nearest to time ``t`` from the first one."""
+    from task_recognition.scene3d import visual_model
+    from task_recognition.trajectory import to_configurations
+
+    q = to_configurations(trajectory, pool.robot, pool.support.frame_id)[int(np.argmin(np.abs(trajectory.times_s - trajectory.times_s[0] - t)))]
+    geometry = visual_model(pool.robot)
+    data, geometry_data = pool.robot.model.createData(), geometry.createData()
+    pin.forwardKinematics(pool.robot.model, data, q)
+    pin.updateGeometryPlacements(pool.robot.model, data, geometry, geometry_data)
+    return {name: geometry_data.oMg[geometry.getGeometryId(name)] for name in names}
+
+
+def test_each_segment_shows_its_targets_during_its_time(browser, segmented_page):
+    """A recording of several segments: each segment's markers are visible during that segment only, the
+    robot's bodies move with the time slider, and the timeline figure is shown."""
+    page, _ = segmented_page
+    browser.open(page.resolve().as_uri())
+    browser.wait_for("window.reportReady === true")
+    visible = "[0, 1].map((k) => viewer.scene_tree.find(['meshcat', 'markers', `segment${k}`]).object.visible)"
+    hand = "viewer.scene_tree.find(['meshcat', 'robot', 'visuals', 'gripper_right_base_link_0']).object.position.toArray()"
+    browser.evaluate("reportSeek(0.5)")
+    assert browser.evaluate(visible) == [True, False]
+    early = np.array(browser.evaluate(hand))
+    browser.evaluate("reportSeek(2.5)")
+    assert browser.evaluate(visible) == [False, True]
+    assert np.linalg.norm(np.array(browser.evaluate(hand)) - early) > 0.02  # [m]: the right hand moved
+    assert browser.evaluate("document.getElementById('fig-timeline').querySelector('img').naturalWidth") > 0
+    assert browser.errors() == []
+
+
+def test_bodies_are_where_pinocchio_puts_them(browser, segmented_page, pool):
+    """At a time of the motion, the drawn bodies (a left and a mirrored right limb, the right hand) have the
+    placements pinocchio computes for that sample: the animation replays the motion, not an approximation."""
+    page, trajectory = segmented_page
+    browser.open(page.resolve().as_uri())
+    browser.wait_for("window.reportReady === true")
+    names = ["arm_left_4_link_0", "arm_right_4_link_0", "leg_right_4_link_0", "gripper_right_base_link_0"]
+    for t in (0.0, 1.0, 2.5):
+        browser.evaluate(f"reportSeek({t})")
+        expected = _body_placements(pool, trajectory, t, names)
+        for name in names:
+            node = f"viewer.scene_tree.find(['meshcat', 'robot', 'visuals', '{name}']).object"
+            position = np.array(browser.evaluate(f"{node}.position.toArray()"))
+            x, y, z, w = browser.evaluate(f"{node}.quaternion.toArray()")
+            rotation = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+            assert np.linalg.norm(position - expected[name].translation) < 2e-3, (name, t)
+            assert np.linalg.norm(rotation - expected[name].rotation) < 5e-3, (name, t)
+            assert np.allclose(browser.evaluate(f"{node}.scale.toArray()"), [1.0, 1.0, 1.0])

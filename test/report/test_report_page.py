@@ -21,7 +21,7 @@ from task_recognition.results import DetectedTask, Method, RecognitionResult, Se
 from task_recognition.scene3d import MarkerTrack, _keep_mask, record_scene
 from task_recognition.trajectory import JointTrajectory
 
-MAX_PAGE_BYTES = 2_500_000  # a 3 s motion measures 1.77 MB (viewer script 0.85 MB, meshes, animation, figures)
+MAX_PAGE_BYTES = 2_200_000  # a 3 s motion measures 1.63 MB (viewer script 0.85 MB, meshes, animation, figures)
 
 
 def _result(tasks: list[DetectedTask]) -> RecognitionResult:

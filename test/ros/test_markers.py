@@ -74,3 +74,31 @@ def test_recognizer_publishes_the_detected_targets_as_markers(ros_env: dict, tmp
         ros.node.create_subscription(MarkerArray, "/recognizer/markers", late.append, LATCHED_QOS)
         assert ros.spin_until(lambda: bool(late), 10.0), "a late subscriber did not get the markers"
         assert len(late[0].markers) == len(array.markers)
+
+
+def test_a_segmented_result_is_drawn_with_its_last_segment() -> None:
+    """With stack switches the markers show the stack in effect at the drawn (last) sample, not the union."""
+    from builtin_interfaces.msg import Time
+    from visualization_msgs.msg import Marker
+
+    from task_recognition.nodes.markers import result_marker_array
+    from task_recognition.pool import load_pool
+    from task_recognition.results import DetectedTask, Method, RecognitionResult, SegmentResult
+    from task_recognition.trajectory import JointTrajectory
+
+    pool = load_pool(Path(__file__).resolve().parents[2] / "config" / "task_pool.yaml")
+    robot = pool.robot
+
+    def result(tasks):
+        return RecognitionResult(Method.ROBUST, tasks, 1.0, [0.0] * len(tasks), 0.0, 1e-3, 5, 0.2)
+
+    grab = DetectedTask("right_grab", 1, 0.0, 2.0, [0.35, -0.25, 0.95])
+    com = DetectedTask("com", 1, 0.0, 1.0, [0.01, 0.0, 0.86])
+    union = result([grab, com])
+    union.segments = [SegmentResult(0.0, 0.1, result([grab])), SegmentResult(0.1, 0.2, result([com]))]
+    trajectory = JointTrajectory(np.linspace(0.0, 0.2, 5), list(robot.actuated_joints), np.tile(robot.q_reference[7:], (5, 1)),
+                                 np.tile(robot.q_reference[:7], (5, 1)), "synthetic")
+    array = result_marker_array(union, pool, trajectory, "world", Time())
+    drawn = {m.ns for m in array.markers if m.action == Marker.ADD}
+    assert drawn == {"com", "support", "labels"}
+

@@ -64,6 +64,8 @@ for (const packed of SCENE) {
   const bytes = Uint8Array.from(atob(packed), (c) => c.charCodeAt(0));
   viewer.handle_command_bytearray(bytes);
 }
+viewer.animator.play();  // schedules every track (three.js mixes only scheduled actions, also when seeking) ...
+viewer.animator.pause();  // ... and waits at t = 0
 viewer.controls.target.set(CAMERA_TARGET[0], CAMERA_TARGET[2], -CAMERA_TARGET[1]);  // world (x, y, z) in three.js
 viewer.controls.update();
 const slider = document.getElementById("slider");

@@ -48,8 +48,12 @@ class RecordingWindow:
         self.commands.append(umsgpack.packb(command.lower()))
 
 
-def _decimated(geometry, cache: dict[str, object], key: str):
-    """A coal BVH model of ``geometry`` (a coal BVH mesh) with about MESH_KEEP_RATIO of its triangles."""
+def _decimated(geometry, cache: dict[tuple, object], key: tuple, mirrored: bool):
+    """A coal BVH model of ``geometry`` (a coal BVH mesh) with about MESH_KEEP_RATIO of its triangles.
+
+    ``mirrored``: the mesh was loaded with a scale of negative determinant (a right limb from a left one), so
+    its triangles are wound backwards: they are turned back, or three.js would light their inner side.
+    """
     import coal
     import fast_simplification
 
@@ -60,6 +64,8 @@ def _decimated(geometry, cache: dict[str, object], key: str):
     if len(faces) > MESH_MIN_TRIANGLES:
         reduction = 1.0 - max(MESH_KEEP_RATIO, MESH_MIN_TRIANGLES / len(faces))
         vertices, faces = fast_simplification.simplify(vertices.astype(np.float32), faces.astype(np.int32), target_reduction=reduction)
+    if mirrored:
+        faces = np.asarray(faces)[:, ::-1]
     bvh = coal.BVHModelOBBRSS()
     bvh.beginModel(len(faces), len(vertices))
     bvh.addVertices(np.asarray(vertices, dtype=np.float64))
@@ -89,11 +95,13 @@ def _visual_model(model: pin.Model, urdf_path: str) -> pin.GeometryModel:
     except Exception as err:  # pinocchio raises bare RuntimeError / ValueError
         msg = f"cannot load the visual meshes of {urdf_path}: {err}"
         raise ModelError(msg) from err
-    cache: dict[str, object] = {}
+    cache: dict[tuple, object] = {}
     for obj in geometry.geometryObjects:
         if isinstance(obj.geometry, coal.BVHModelBase) and obj.geometry.num_tris > 0:
-            obj.geometry = _decimated(obj.geometry, cache, obj.meshPath)
-            obj.meshPath = ""  # pinocchio's visualiser then sends the (decimated) triangles, not the file
+            scale = np.asarray(obj.meshScale, dtype=float)
+            obj.geometry = _decimated(obj.geometry, cache, (obj.meshPath, tuple(scale)), bool(np.prod(scale) < 0.0))
+            obj.meshPath = ""  # pinocchio's visualiser then sends the (decimated) triangles, not the file ...
+            obj.meshScale = np.ones(3)  # ... whose vertices coal already scaled: every placement stays rigid
         obj.meshColor = np.array([*obj.meshColor[:3], ROBOT_OPACITY])
     return geometry
 

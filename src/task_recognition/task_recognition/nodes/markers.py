@@ -96,5 +96,7 @@ def last_configuration(trajectory: JointTrajectory, pool: TaskPool) -> Configura
 
 def result_marker_array(result: RecognitionResult, pool: TaskPool, trajectory: JointTrajectory, frame_id: str,
                         stamp: Time) -> MarkerArray:
-    """The MarkerArray of ``result``, drawn at the motion's last sample."""
-    return marker_array(result_markers(result, pool, last_configuration(trajectory, pool)), frame_id, stamp)
+    """The MarkerArray of ``result``, drawn at the motion's last sample: the tasks of its last segment when it
+    has segments (the stack in effect at that sample), else its tasks."""
+    shown = result.segments[-1].result if result.segments else result
+    return marker_array(result_markers(shown, pool, last_configuration(trajectory, pool)), frame_id, stamp)
