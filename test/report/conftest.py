@@ -21,6 +21,11 @@ def pool() -> TaskPool:
 
 
 @pytest.fixture(scope="session")
+def report_bag() -> Path:
+    return REPORT_BAG
+
+
+@pytest.fixture(scope="session")
 def report_page(tmp_path_factory) -> tuple[Path, dict]:
     """``task-recognition analyze BAG --html OUT --json`` of a 3 s paper motion, run as a user runs it:
     the page and the JSON result."""

@@ -90,16 +90,15 @@ def test_figures_and_tables_are_shown(browser, report_page):
 
 
 @pytest.fixture(scope="module")
-def segmented_page(pool, tmp_path_factory) -> Path:
+def segmented_page(pool, report_bag, tmp_path_factory) -> tuple[Path, object]:
     """The page of motion 3b recognised as two segments: right_screw over [0, 1.5] s, gaze over [1.5, 3] s."""
     import copy
 
-    from conftest import REPORT_BAG
     from task_recognition.analyze import analyze_trajectory, read_bag_trajectory
     from task_recognition.html_report import write_report
     from task_recognition.results import SegmentResult
 
-    trajectory = read_bag_trajectory(REPORT_BAG, pool)
+    trajectory = read_bag_trajectory(report_bag, pool)
     result = analyze_trajectory(trajectory, pool)
     first, second = copy.deepcopy(result), copy.deepcopy(result)
     first.tasks = [t for t in result.tasks if t.name == "right_screw"]
