@@ -94,12 +94,12 @@ def segmented_page(pool, report_bag, tmp_path_factory) -> tuple[Path, object]:
     """The page of motion 3b recognised as two segments: right_screw over [0, 1.5] s, gaze over [1.5, 3] s."""
     import copy
 
-    from task_recognition.analyze import analyze_trajectory, read_bag_trajectory
+    from task_recognition.recording import analyze_recording
     from task_recognition.html_report import write_report
     from task_recognition.results import SegmentResult
 
-    trajectory = read_bag_trajectory(report_bag, pool)
-    result = analyze_trajectory(trajectory, pool)
+    analysis = analyze_recording(report_bag, pool)
+    trajectory, result = analysis.trajectory, analysis.result
     first, second = copy.deepcopy(result), copy.deepcopy(result)
     first.tasks = [t for t in result.tasks if t.name == "right_screw"]
     second.tasks = [t for t in result.tasks if t.name == "gaze"]
