@@ -1,7 +1,8 @@
 """When a residual motion is noise: the termination threshold ε and the significance of a task's contribution.
 
 The paper sets ε by hand; here it is estimated from the data (:meth:`Motion.noise_energy_per_dof`, the
-velocity-noise covariance), and ``RecognitionOptions.epsilon`` overrides it.
+velocity-noise covariance, and for exact data the forward-difference error of :mod:`.discretisation`), and
+``RecognitionOptions.epsilon`` overrides it.
 """
 
 from __future__ import annotations
@@ -27,11 +28,22 @@ class NoiseFloor:
     per_dof: float  # expected ∫ n² dt along one unit direction
     floor: float  # numerical floor of ∫‖P q̇‖² dt
     user_epsilon: float | None  # the user's ε, if any
+    step_change: np.ndarray | None = None  # (T, nv) δ_t of forward differences (exact data; see .discretisation)
 
     @classmethod
-    def of(cls, motion: Motion, epsilon: float | None) -> "NoiseFloor":
+    def of(cls, motion: Motion, epsilon: float | None, change: np.ndarray | None = None) -> "NoiseFloor":
+        """The floor of ``motion``; ``change`` is δ_t of the data as recorded (:func:`step_change` of the full-rate
+        motion, taken at ``motion``'s samples) — None for smoothed data."""
         floor = NUMERICAL_FLOOR * motion.motion_norm()
-        return cls(motion.weights_s, motion.velocity_noise_cov, motion.noise_energy_per_dof(), floor, epsilon)
+        return cls(motion.weights_s, motion.velocity_noise_cov, motion.noise_energy_per_dof(), floor, epsilon, change)
+
+    def discretisation(self, space: RowSpace) -> float:
+        """Σ_t w_t ‖P δ_t‖²: the forward-difference error expected outside ``space``'s rows (exact data)."""
+        if self.step_change is None:
+            return 0.0
+        d = self.step_change
+        inside = np.einsum("tnk,tn->tk", space.basis, d) if space.basis.shape[2] else np.zeros((d.shape[0], 0))
+        return float(np.sum(self.weights * (np.sum(d**2, axis=1) - np.sum(inside**2, axis=1))))
 
     def complement_noise(self, space: RowSpace) -> float:
         """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space:
@@ -43,14 +55,16 @@ class NoiseFloor:
         return float(np.sum(self.weights * (np.trace(cov) - inside)))
 
     def epsilon(self, space: RowSpace) -> float:
-        """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise expected in its complement."""
-        return self.epsilon_of_noise(self.complement_noise(space))
+        """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise and the discretisation error expected
+        in its complement."""
+        return self.epsilon_of_noise(self.complement_noise(space), self.discretisation(space))
 
-    def epsilon_of_noise(self, complement_noise: float) -> float:
-        """ε from the noise expected in the complement of the selected rows (or the user's ε)."""
+    def epsilon_of_noise(self, complement_noise: float, discretisation: float = 0.0) -> float:
+        """ε from the noise and the discretisation error expected in the complement of the selected rows (or the
+        user's ε)."""
         if self.user_epsilon is not None:
             return self.user_epsilon
-        return NOISE_FLOOR_FACTOR * complement_noise + self.floor
+        return NOISE_FLOOR_FACTOR * complement_noise + discretisation + self.floor
 
     def significant(self, reduction: float, dim: int) -> bool:
         """Whether a task explains more motion than noise along ``dim`` directions would."""

@@ -14,6 +14,7 @@ from ..tasks import GazeTask
 from ..trajectory import JointTrajectory
 from .bounds import at_bounds, bound_warning, masked_kinematics
 from .candidates import Candidates, build_candidates
+from .discretisation import control_steps, step_change
 from .gaze_point import estimate_gaze_point
 from .kinematics import pool_kinematics
 from .paper import select_paper
@@ -52,7 +53,7 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     if options.epsilon is not None and not options.epsilon > 0.0:
         msg = f"epsilon must be > 0, got {options.epsilon}"
         raise TrajectoryError(msg)
-    motion = prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms)
+    motion = control_steps(prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms))
     kin = pool_kinematics(motion, pool)
     reg = regularisation_columns(motion, pool)
     warnings = []
@@ -63,10 +64,14 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         kin = masked_kinematics(kin, mask)
         reg = None if reg is None else reg.masked(mask)
         warnings.append(bound_warning(bounded, pool.robot))
+    change = step_change(motion)
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
-    coarse = SelectionProblem(motion.every(step), kin.every(step), options.epsilon, None if reg is None else reg.every(step))
+    coarse = SelectionProblem(
+        motion.every(step), kin.every(step), options.epsilon, None if reg is None else reg.every(step),
+        None if change is None else change[::step],  # δ of the recorded samples, integrated on the coarse ones
+    )
     chosen, candidates = select(method, coarse, pool)
-    full = SelectionProblem(motion, kin, options.epsilon, reg)
+    full = SelectionProblem(motion, kin, options.epsilon, reg, change)
     result = report(method, pool, full, build_candidates(kin, motion, candidates.gaze_points), chosen)
     result.warnings[:0] = warnings
     return result

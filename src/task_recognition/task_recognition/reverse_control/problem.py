@@ -22,13 +22,18 @@ class SelectionProblem:
     """
 
     def __init__(
-        self, motion: Motion, kin: PoolKinematics, epsilon: float | None, regularisation: RegularisationColumns | None = None
+        self,
+        motion: Motion,
+        kin: PoolKinematics,
+        epsilon: float | None,
+        regularisation: RegularisationColumns | None = None,
+        step_change: np.ndarray | None = None,
     ) -> None:
         self.motion, self.kin = motion, kin
         self.regularisation = regularisation
         self.weights = motion.weights_s
         self.motion_norm = motion.motion_norm()
-        self.noise = NoiseFloor.of(motion, epsilon)
+        self.noise = NoiseFloor.of(motion, epsilon, step_change)
         self._base: RowSpace | None = None
         self._spaces: dict[tuple[Candidate, ...], RowSpace] = {}
 

@@ -33,7 +33,7 @@ def report(
         _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name], unique[name] / total)
         for order, name in enumerate(chosen, start=1)
     ]
-    epsilon = problem.noise.epsilon_of_noise(noise)
+    epsilon = problem.noise.epsilon_of_noise(noise, problem.noise.discretisation(problem.space_of(candidates, chosen)))
     fits_for_plot = [
         CandidateFit(name, motion.times_s, cand.edot, first_fits[name].fitted, first_fits[name].score, name in chosen)
         for name, cand in candidates.tasks.items()

@@ -63,17 +63,24 @@ def prune_once(
     problem: SelectionProblem, pool: TaskPool, candidates: Candidates, chosen: list[str]
 ) -> tuple[Candidates, list[str] | None]:
     """One backward step (None if there is none) and the candidates it leaves: drop a task when the motion it
-    alone explains is at the noise level; replace it by a task it subsumes when that loses no significant
+    alone explains is at the noise level — or, for exact data, when the motion is explained to its floor (numerical
+    and discretisation, :mod:`.discretisation`) without it; replace it by a task it subsumes when that loses no significant
     motion, or when the smaller task completed by forward selection explains the motion to the noise floor with
     fewer task dimensions. Every step lowers the total task dimension, so repeated steps terminate. Gazed points
     refined while trying a substitution are kept even when the substitution is not."""
     noise = problem.noise
+    exact = not problem.motion.smoothed
     current = problem.space_of(candidates, chosen).residual_norm()
     unique = problem.unique_contributions(candidates, chosen)
     for name in reversed(chosen):
         dim = candidates[name].dim
+        rest = [n for n in chosen if n != name]
         if not noise.significant(unique[name], dim):
-            return candidates, [n for n in chosen if n != name]
+            return candidates, rest
+        if exact and current <= noise.epsilon(problem.space_of(candidates, chosen)):
+            without = problem.space_of(candidates, rest)
+            if without.residual_norm() <= noise.epsilon(without):  # exact data explained to its floor without it
+                return candidates, rest
         for smaller in pool.subsumed_by(name):
             if smaller in chosen or smaller not in candidates:
                 continue
