@@ -98,7 +98,8 @@ bags: build
 
 bench: build
 	$(WITH_ROS) cd $(ROOT) && $(VENV)/bin/task-recognition bench accuracy && $(VENV)/bin/task-recognition bench speed \
-		&& $(VENV)/bin/task-recognition bench ik && $(VENV)/bin/task-recognition bench accuracy --mocap \
+		&& $(VENV)/bin/task-recognition bench ik && $(VENV)/bin/task-recognition bench batch \
+		&& $(VENV)/bin/task-recognition bench accuracy --mocap \
 		&& $(VENV)/bin/task-recognition bench accuracy --family physics --count 100 --seed 1 --methods robust
 
 clean:
