@@ -120,7 +120,7 @@ class MocapMotions:
     """The paper motions and random stacks seen through the simulated mocap + IK chain, at three noise levels."""
 
     name = "mocap"
-    description = "mocap"
+    description = "paper motions and random stacks through simulated mocap + IK, 3 noise levels"
     sources = {"paper": PaperMotions(), "random": RandomStacks()}
 
     def specs(self, count: int, seed: int) -> list[MotionSpec]:
