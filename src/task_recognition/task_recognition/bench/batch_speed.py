@@ -3,8 +3,8 @@
 Records ``--bags`` simulated bags (the nine paper motions at 2, 2.5, 3, 3.5, 4 s, … in turn; 400–800 samples
 each) into a temporary directory, then runs ``task-recognition batch`` on them in a fresh process — imports and cluster start included —
 with ``--jobs 1`` (in-process analysis) and with ``--jobs J`` (a local Dask cluster of J processes), and checks that both wrote the
-same rows. The load average of the machine is reported next to the times: on a shared machine it says how much
-of the figure is the machine, not the code.
+same rows. The CPU time of all the processes of each run (workers included) and the load average of the machine
+are reported next to the wall times: on a shared machine they say how much of the figure is the machine.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -43,11 +44,14 @@ def record_bags(out: Path, count: int) -> list[Path]:
 def timed_batch(bags: Path, out: Path, jobs: int) -> dict:
     """``task-recognition batch`` in a fresh process, as a user runs it (imports and cluster start included)."""
     load_before = os.getloadavg()
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     code = subprocess.run([sys.executable, "-m", "task_recognition.cli", "batch", str(bags), "--out", str(out),
                            "--jobs", str(jobs), "--quiet"], stdout=subprocess.DEVNULL).returncode
     elapsed = time.perf_counter() - start
-    return {"jobs": jobs, "elapsed_s": elapsed, "exit_code": code, "load_before": load_before[0],
+    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
+    return {"jobs": jobs, "elapsed_s": elapsed, "cpu_s": cpu, "exit_code": code, "load_before": load_before[0],
             "load_after": os.getloadavg()[0]}
 
 
@@ -72,10 +76,10 @@ def main(argv: list[str]) -> int:
         print(json.dumps(report, indent=1))
     else:
         print(f"{report['bags']} bags, {rows} rows, rows identical: {'yes' if same else 'NO'}")
-        print("| workers | wall time [s] | load average before / after |")
-        print("|---|---|---|")
+        print("| workers | wall time [s] | CPU time, all processes [s] | load average before / after |")
+        print("|---|---|---|---|")
         for run in report["runs"]:
             label = "1 (in-process)" if run["jobs"] == 1 else f"{run['jobs']} (local Dask cluster, start included)"
-            print(f"| {label} | {run['elapsed_s']:.1f} | {run['load_before']:.1f} / {run['load_after']:.1f} |")
+            print(f"| {label} | {run['elapsed_s']:.1f} | {run['cpu_s']:.1f} | {run['load_before']:.1f} / {run['load_after']:.1f} |")
         print(f"speed-up {report['speedup']:.2f}x on {report['cpus']} CPUs")
     return 0 if same else 1
