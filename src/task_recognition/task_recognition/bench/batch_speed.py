@@ -1,7 +1,7 @@
 """``task-recognition bench batch``: wall time of ``task-recognition batch`` on N bags, 1 worker vs N workers.
 
-Records ``--bags`` simulated bags (the nine paper motions at 2, 2.5, 3, 3.5, 4 s, … in turn; 400–800 samples
-each) into a temporary directory, then runs ``task-recognition batch`` on them in a fresh process — imports and cluster start included —
+Records ``--bags`` simulated bags (the nine paper motions at 2, 2.5, 3, 3.5, 4 s, … in turn, 400–800 samples
+each; or all ``--duration`` long: the motion, then the robot at rest) into a temporary directory, then runs ``task-recognition batch`` on them in a fresh process — imports and cluster start included —
 with ``--jobs 1`` (in-process analysis) and with ``--jobs J`` (a local Dask cluster of J processes), and checks that both wrote the
 same rows. The CPU time of all the processes of each run (workers included) and the load average of the machine
 are reported next to the wall times: on a shared machine they say how much of the figure is the machine.
@@ -24,8 +24,8 @@ from ..errors import ConfigError
 DURATIONS_S = (2.0, 2.5, 3.0, 3.5, 4.0)
 
 
-def record_bags(out: Path, count: int) -> list[Path]:
-    """``count`` bags: every paper scenario at each duration of :data:`DURATIONS_S` in turn."""
+def record_bags(out: Path, count: int, durations_s: tuple[float, ...] = DURATIONS_S) -> list[Path]:
+    """``count`` bags: every paper scenario at each of ``durations_s`` in turn."""
     from sot_sim.record_all import record
     from sot_sim.scenarios import load_scenarios
 
@@ -33,7 +33,7 @@ def record_bags(out: Path, count: int) -> list[Path]:
 
     ids = load_scenarios(config_file("scenarios.yaml")).ids
     paths: list[Path] = []
-    for k, duration in enumerate(DURATIONS_S * (count // (len(ids) * len(DURATIONS_S)) + 1)):
+    for k, duration in enumerate(durations_s * (count // (len(ids) * len(durations_s)) + 1)):
         wanted = ids[: count - len(paths)]
         if not wanted:
             break
@@ -59,18 +59,20 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="task-recognition bench batch", description=__doc__.splitlines()[0])
     parser.add_argument("--bags", type=int, default=40, help="number of bags (default: %(default)s)")
     parser.add_argument("--jobs", type=int, default=2, help="workers of the parallel run (default: %(default)s)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="length of every recording [s] (default: 2, 2.5, 3, 3.5, 4 s in turn)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.bags < 1 or args.jobs < 2:
         raise ConfigError("bench batch: --bags must be >= 1 and --jobs >= 2")
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         root = Path(tmp)
-        bags = record_bags(root / "bags", args.bags)
+        bags = record_bags(root / "bags", args.bags, DURATIONS_S if args.duration is None else (args.duration,))
         serial = timed_batch(root / "bags", root / "serial.csv", 1)
         parallel = timed_batch(root / "bags", root / "parallel.csv", args.jobs)
         same = (root / "serial.csv").read_text() == (root / "parallel.csv").read_text()
         rows = len((root / "serial.csv").read_text().splitlines()) - 1
-    report = {"bags": len(bags), "rows": rows, "identical_rows": same, "runs": [serial, parallel],
+    report = {"bags": len(bags), "duration_s": args.duration, "rows": rows, "identical_rows": same, "runs": [serial, parallel],
               "speedup": serial["elapsed_s"] / parallel["elapsed_s"], "cpus": os.cpu_count()}
     if args.json:
         print(json.dumps(report, indent=1))
