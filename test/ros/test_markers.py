@@ -41,7 +41,7 @@ def test_recognizer_publishes_the_detected_targets_as_markers(ros_env: dict, tmp
                                 (DiagnosticArray, "/recognizer/detected_tasks")):
             ros.subscribe(msg_type, topic, LATCHED_QOS)
         with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=3b", *FAST_SIM])):
-            arrived = ros.spin_until(lambda: all(ros.messages[t] for t in ros.messages), 40.0)
+            arrived = ros.spin_until(lambda: all(ros.messages[t] for t in ros.messages), 90.0)  # waits on arrival: slack for a loaded machine
         log = (tmp_path / "recognizer.log").read_text()
         assert arrived, f"no markers; recognizer log:\n{log[-1500:]}"
         report = json.loads(ros.messages["/recognizer/report"][-1].data)
