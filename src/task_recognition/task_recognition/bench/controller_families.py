@@ -40,6 +40,7 @@ POSTURE_GAIN_RANGE = (0.5, 2.0)  # [1/s]
 VELOCITY_LIMIT_SCALE = 0.15  # share of the URDF's velocity limits (so that they bind on our motions)
 MIN_LIMIT_SHARE = 0.05  # a bound is active on at least this share of the samples
 ENCODER_COUNTS = 2**17  # counts per revolution
+MAX_TRUTH_ATTEMPTS = 5  # sot_sim draws whose truth cannot be computed are redrawn this often
 
 
 def _infeasible(spec: MotionSpec, pool: TaskPool) -> BenchMotion:
@@ -123,11 +124,13 @@ class SotSimFamily:
         options = dict(self.stack_options)
         if self.random_posture:
             options["posture_gain"] = round(float(rng.uniform(*POSTURE_GAIN_RANGE)), 3)
-        try:
-            run = random_stack(rng, pool, scenario_id=f"r{index:03d}", **options)
-        except SolverError:
-            return _infeasible(spec, pool)
-        return identifiable_motion(spec.name, run, pool, None)
+        for _ in range(MAX_TRUTH_ATTEMPTS):
+            try:
+                run = random_stack(rng, pool, scenario_id=f"r{index:03d}", **options)
+                return identifiable_motion(spec.name, run, pool, None)
+            except SolverError:  # no feasible draw, or the stack diverges without one of its tasks (truth unknown)
+                continue
+        return _infeasible(spec, pool)
 
 
 SOT_POSTURE = SotSimFamily("sot_sim+posture", "sot_sim stack + lowest-priority posture level", random_posture=True)
