@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import TrajectoryError
 from ..motion import prepare_motion
 from ..pool import TaskPool
-from ..results import Method, RecognitionResult
+from ..results import Method, RecognitionResult, SegmentResult, merge_segments
 from ..tasks import GazeTask
 from ..trajectory import JointTrajectory
 from .bounds import at_bounds, bound_warning, masked_kinematics
@@ -22,6 +22,7 @@ from .problem import SelectionProblem
 from .regularisation import regularisation_columns
 from .report import report
 from .robust import select_robust
+from .switches import switch_indices
 
 SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples of noisy data (speed)
 SELECTION_SAMPLES_EXACT = 64  # ... and of exact data, where the row-space criterion holds at every sample
@@ -40,6 +41,7 @@ class RecognitionOptions:
     method: Method = Method.ROBUST
     epsilon: float | None = None
     skip_ms: float = 0.0
+    switches: bool = True  # look for stack switches (sequences of stacks) and report one segment per stack
 
 
 def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
@@ -72,9 +74,38 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     )
     chosen, candidates = select(method, coarse, pool)
     full = SelectionProblem(motion, kin, options.epsilon, reg, change)
-    result = report(method, pool, full, build_candidates(kin, motion, candidates.gaze_points), chosen)
+    full_candidates = build_candidates(kin, motion, candidates.gaze_points)
+    if options.switches:
+        local = SelectionProblem(motion, kin, options.epsilon)  # per-sample residuals (no global regressors)
+        indices = switch_indices(local, full_candidates, chosen)
+        if indices:
+            return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
+    result = report(method, pool, full, full_candidates, chosen)
     result.warnings[:0] = warnings
     return result
+
+
+def recognize_stacks(
+    trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions, switch_times_s: np.ndarray, warnings: list[str]
+) -> RecognitionResult:
+    """One :func:`recognize` per constant stack between ``switch_times_s`` (from the trajectory's first sample);
+    the top-level result is their union (:func:`~task_recognition.results.merge_segments`). A stack starts at
+    the sample where it first acts and the previous one ends there too (forward differences: that sample's
+    velocity is the new stack's)."""
+    relative = trajectory.times_s - trajectory.times_s[0]
+    starts = [0] + [int(np.argmin(np.abs(relative - t))) for t in switch_times_s]
+    stops = starts[1:] + [trajectory.n_samples - 1]
+    segments = []
+    per_stack = replace(options, switches=False, skip_ms=0.0)
+    for k, (start, stop) in enumerate(zip(starts, stops)):
+        sub = trajectory.slice(start + (_skipped(relative, options.skip_ms) if k == 0 else 0), stop + 1)
+        segments.append(SegmentResult(float(relative[start]), float(relative[stop]), recognize(sub, pool, per_stack)))
+    return merge_segments(segments, float(relative[-1]), warnings)
+
+
+def _skipped(relative: np.ndarray, skip_ms: float) -> int:
+    """Samples that ``skip_ms`` drops at the start."""
+    return int(np.count_nonzero(relative < skip_ms / 1000.0 - 1e-12))
 
 
 def select(method: Method, problem: SelectionProblem, pool: TaskPool) -> tuple[list[str], Candidates]:
