@@ -17,7 +17,8 @@ class Configuration:
 
     Construction runs ``computeJointJacobians`` (which includes forward kinematics) and
     ``updateFramePlacements``; the centre of mass and its Jacobian are computed on first request.
-    Returned arrays are copies: pinocchio's buffers are overwritten by the next call.
+    Returned placements and arrays are never views of pinocchio's buffers, which the next call overwrites;
+    frame placements and Jacobians are shared by the tasks of one configuration (read-only by convention).
     """
 
     def __init__(self, robot: RobotModel, q: np.ndarray, data: pin.Data | None = None) -> None:
@@ -44,7 +45,7 @@ class Configuration:
         """Body Jacobian of the frame (6, nv), ``pin.LOCAL``: maps q̇ to the frame twist [v; ω] in the frame."""
         jac = self._frame_jacobians.get(frame_id)
         if jac is None:
-            jac = pin.getFrameJacobian(self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL).copy()
+            jac = pin.getFrameJacobian(self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL)  # a new array
             self._frame_jacobians[frame_id] = jac
         return jac
 
@@ -60,5 +61,5 @@ class Configuration:
 
     def _compute_com(self) -> None:
         if self._jcom is None:
-            self._jcom = pin.jacobianCenterOfMass(self.model, self.data, self.q, False).copy()
+            self._jcom = pin.jacobianCenterOfMass(self.model, self.data, self.q, False)  # a new array
             self._com = self.data.com[0].copy()

@@ -2,33 +2,60 @@
 
 The motion is paper motion 2b re-simulated for N samples at 200 Hz (500 by default: 2.5 s); the full 9-task pool
 is analysed with the robust method. ``floor_ms`` is the time of :func:`pool_kinematics` alone (every pool
-task's Jacobian at every sample — what any analysis must compute); both are medians of repeated runs in the
-same process. The growth table repeats this for 250/500/1000/2000 samples.
+task's Jacobian at every sample); ``pinocchio_floor_ms`` the bare pinocchio pass over the same configurations
+(``computeJointJacobians``, ``updateFramePlacements``, ``getFrameJacobian`` of every pool frame,
+``jacobianCenterOfMass``) — what is left once no Python surrounds pinocchio. All are medians of repeated runs
+in the same process (wall time; ``cpu_ms`` is the process CPU time of the analysis, less sensitive to a busy
+machine). The growth table repeats this for 250/500/1000/2000 samples.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
+import pinocchio as pin
 
 from ..config import config_file
-from ..motion import prepare_motion
-from ..pool import load_pool
+from ..motion import Motion, prepare_motion
+from ..pool import TaskPool, load_pool
 from ..results import Method
 from ..reverse_control import RecognitionOptions, recognize
 from ..reverse_control.kinematics import pool_kinematics
 
 
-def _median_ms(fn, repeats: int) -> float:
+def _median_ms(fn, repeats: int, clock=time.perf_counter) -> float:
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         fn()
-        times.append((time.perf_counter() - start) * 1000.0)
+        times.append((clock() - start) * 1000.0)
     return float(np.median(times))
+
+
+def pool_frames(pool: TaskPool) -> list[int]:
+    """Every frame a task of the pool (or its support) reads, once each."""
+    frames: set[int] = set()
+    for task in [pool.support, *pool.tasks]:
+        frames.update(getattr(task, attr) for attr in ("frame_id", "reference_id") if hasattr(task, attr))
+    return sorted(frames)
+
+
+def pinocchio_pass(motion: Motion, pool: TaskPool) -> None:
+    """The bare pinocchio pass over the motion's configurations: Jacobians of every pool frame and of the CoM."""
+    model = pool.robot.model
+    data = model.createData()
+    frames = pool_frames(pool)
+    local = pin.ReferenceFrame.LOCAL
+    for q in motion.configurations:
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for frame in frames:
+            pin.getFrameJacobian(model, data, frame, local)
+        pin.jacobianCenterOfMass(model, data, q, False)
 
 
 def measure(samples: int, repeats: int, scenario_id: str, method: Method) -> dict:
@@ -46,7 +73,9 @@ def measure(samples: int, repeats: int, scenario_id: str, method: Method) -> dic
         "samples": trajectory.n_samples,
         "pool_size": len(pool.tasks),
         "median_ms": _median_ms(lambda: recognize(trajectory, pool, options), repeats),
+        "cpu_ms": _median_ms(lambda: recognize(trajectory, pool, options), repeats, time.process_time),
         "floor_ms": _median_ms(lambda: pool_kinematics(motion, pool), repeats),
+        "pinocchio_floor_ms": _median_ms(lambda: pinocchio_pass(motion, pool), repeats),
     }
 
 
@@ -62,14 +91,19 @@ def main(argv: list[str]) -> int:
     report = measure(args.samples, args.repeats, args.scenario, method)
     report["method"] = method.value
     report["ratio_to_floor"] = report["median_ms"] / report["floor_ms"]
+    report["ratio_to_pinocchio_floor"] = report["median_ms"] / report["pinocchio_floor_ms"]
+    report["load_average"] = list(os.getloadavg())
     report["growth"] = [measure(n, max(3, args.repeats // 2), args.scenario, method) for n in (250, 500, 1000, 2000)]
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
-    print(f"{report['samples']} samples, {report['pool_size']} tasks, method {method.value}: median {report['median_ms']:.1f} ms, "
-          f"Jacobian floor {report['floor_ms']:.1f} ms (ratio {report['ratio_to_floor']:.2f})")
-    print("| samples | median [ms] | floor [ms] | ms/sample |")
-    print("|---|---|---|---|")
+    print(f"{report['samples']} samples, {report['pool_size']} tasks, method {method.value}: median {report['median_ms']:.1f} ms "
+          f"(CPU {report['cpu_ms']:.1f} ms), pool_kinematics {report['floor_ms']:.1f} ms, bare pinocchio pass "
+          f"{report['pinocchio_floor_ms']:.1f} ms (ratio {report['ratio_to_pinocchio_floor']:.2f}); load average "
+          + " / ".join(f"{x:.2f}" for x in report["load_average"]))
+    print("| samples | median [ms] | CPU [ms] | pinocchio pass [ms] | ratio | ms/sample |")
+    print("|---|---|---|---|---|---|")
     for row in report["growth"]:
-        print(f"| {row['samples']} | {row['median_ms']:.1f} | {row['floor_ms']:.1f} | {row['median_ms'] / row['samples']:.3f} |")
+        print(f"| {row['samples']} | {row['median_ms']:.1f} | {row['cpu_ms']:.1f} | {row['pinocchio_floor_ms']:.1f} "
+              f"| {row['median_ms'] / row['pinocchio_floor_ms']:.2f} | {row['median_ms'] / row['samples']:.3f} |")
     return 0

@@ -58,11 +58,13 @@ class PoolKinematics:
         return image_jacobian(p_c, self.camera_jacobians[name])
 
 
-def pool_kinematics(motion: Motion, pool: TaskPool) -> PoolKinematics:
-    """Compute every pool task's Jacobian at every sample (one pinocchio pass per sample)."""
+def pool_kinematics(motion: Motion, pool: TaskPool, names: list[str] | None = None) -> PoolKinematics:
+    """Jacobians of the support and of the pool tasks ``names`` (default: all, in pool order) at every sample of
+    ``motion`` (one pinocchio pass per sample, shared by all tasks)."""
     robot = pool.robot
     mask = robot.controlled_mask
-    tasks = {task.name: copy.copy(task) for task in pool.tasks}
+    wanted = pool.names if names is None else [n for n in pool.names if n in names]
+    tasks = {task.name: copy.copy(task) for task in pool.tasks if task.name in wanted}
     support = copy.copy(pool.support)
     data = robot.model.createData()
     conf0 = Configuration(robot, motion.configurations[0], data)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from ..errors import TrajectoryError
 from ..motion import prepare_motion
@@ -47,40 +49,61 @@ class RecognitionOptions:
 def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
     """Recognise the active tasks of ``trajectory`` among ``pool``: prepare → select → report.
 
-    Selection runs on evenly spaced samples (:data:`SELECTION_SAMPLES`); the report (fits, targets, residuals)
-    on every sample, with the gazed points the selection settled on.
+    Selection runs on evenly spaced samples (:data:`SELECTION_SAMPLES`), with the Jacobians of every pool task
+    there; the report (fits, targets, residuals) on every sample, with the Jacobians of the selected tasks only
+    and the gazed points the selection settled on.
+
+    BLAS runs on one thread meanwhile (for the whole process): the matrices are small (at most nv × samples),
+    where handing work to a second thread costs more than it saves — on a busy 2-core machine, much more.
     """
     options = options or RecognitionOptions()
-    method = Method(options.method)
     if options.epsilon is not None and not options.epsilon > 0.0:
         msg = f"epsilon must be > 0, got {options.epsilon}"
         raise TrajectoryError(msg)
+    with _blas().limit(limits=1, user_api="blas"):
+        return _recognize(trajectory, pool, options)
+
+
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """The BLAS libraries loaded in this process (numpy's and scipy's), found once."""
+    return ThreadpoolController()
+
+
+def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions) -> RecognitionResult:
+    method = Method(options.method)
     motion = control_steps(prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms))
-    kin = pool_kinematics(motion, pool)
     reg = regularisation_columns(motion, pool)
     warnings = []
+    mask = None
     bounded = at_bounds(motion, pool.robot)
     if bounded.any():  # the bounds' directions join the row space where they are active (see .bounds)
         mask = 1.0 - bounded
         motion = replace(motion, velocities=motion.velocities * mask)
-        kin = masked_kinematics(kin, mask)
         reg = None if reg is None else reg.masked(mask)
         warnings.append(bound_warning(bounded, pool.robot))
     change = step_change(motion)
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
+    coarse_motion = motion.every(step)
+    coarse_kin = pool_kinematics(coarse_motion, pool)
+    if mask is not None:
+        coarse_kin = masked_kinematics(coarse_kin, mask[::step])
     coarse = SelectionProblem(
-        motion.every(step), kin.every(step), options.epsilon, None if reg is None else reg.every(step),
+        coarse_motion, coarse_kin, options.epsilon, None if reg is None else reg.every(step),
         None if change is None else change[::step],  # δ of the recorded samples, integrated on the coarse ones
     )
-    chosen, candidates = select(method, coarse, pool)
+    chosen, coarse_candidates = select(method, coarse, pool)
+    kin = pool_kinematics(motion, pool, chosen)  # the support and the selected tasks only, on every sample
+    if mask is not None:
+        kin = masked_kinematics(kin, mask)
     full = SelectionProblem(motion, kin, options.epsilon, reg, change)
-    full_candidates = build_candidates(kin, motion, candidates.gaze_points)
+    candidates = build_candidates(kin, motion, {n: p for n, p in coarse_candidates.gaze_points.items() if n in chosen})
     if options.switches:
         local = SelectionProblem(motion, kin, options.epsilon)  # per-sample residuals (no global regressors)
-        indices = switch_indices(local, full_candidates, chosen)
+        indices = switch_indices(local, candidates, chosen)
         if indices:
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
-    result = report(method, pool, full, full_candidates, chosen)
+    result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates)
     result.warnings[:0] = warnings
     return result
 

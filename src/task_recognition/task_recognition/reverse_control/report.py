@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..motion import Motion
 from ..pool import TaskPool
 from ..results import CandidateFit, DetectedTask, Method, RecognitionResult
 from ..tasks import GazeTarget, GazeTask
 from .behaviour import BehaviourFit, fit_behaviour
-from .candidates import Candidates
+from .candidates import Candidate, Candidates
 from .paper import paper_fits
 from .problem import SelectionProblem
 from .regularisation import describe
@@ -16,16 +17,24 @@ from .row_space import prefix_residuals, regularised_residual
 
 
 def report(
-    method: Method, pool: TaskPool, problem: SelectionProblem, candidates: Candidates, chosen: list[str]
+    method: Method,
+    pool: TaskPool,
+    problem: SelectionProblem,
+    candidates: Candidates,
+    chosen: list[str],
+    selection: SelectionProblem,
+    selection_candidates: Candidates,
 ) -> RecognitionResult:
     """The :class:`RecognitionResult` of the tasks ``chosen`` (in selection order), on the samples of ``problem``.
 
     Gains and targets come from each task's fit (eq. 8) on its own task-space motion (``robust``) or on its
     coupling-compensated motion (``paper``, eq. 9); residuals after each prefix of ``chosen`` from eq. (4).
+    ``candidates`` holds (at least) the chosen tasks on those samples. The first-iteration fits of the tasks not
+    chosen (for plots) are made on the samples the selection saw (``selection``, ``selection_candidates``).
     """
     motion = problem.motion
-    first_fits = {name: fit_behaviour(c.edot, motion.times_s, motion.weights_s, c.eta) for name, c in candidates.tasks.items()}
-    fits = paper_fits(problem, candidates, chosen) if method is Method.PAPER else {n: first_fits[n] for n in chosen}
+    first_fits = {name: _own_fit(motion, candidates[name]) for name in chosen}
+    fits = paper_fits(problem, candidates, chosen) if method is Method.PAPER else first_fits
     norms, noise, coefficients = _prefix_residuals(problem, candidates, chosen)
     unique = problem.unique_contributions(candidates, chosen) if chosen else {}
     total = problem.motion_norm
@@ -34,10 +43,11 @@ def report(
         for order, name in enumerate(chosen, start=1)
     ]
     epsilon = problem.noise.epsilon_of_noise(noise, problem.noise.discretisation(problem.space_of(candidates, chosen)))
-    fits_for_plot = [
-        CandidateFit(name, motion.times_s, cand.edot, first_fits[name].fitted, first_fits[name].score, name in chosen)
-        for name, cand in candidates.tasks.items()
-    ]
+    fits_for_plot = []
+    for name in selection_candidates:
+        samples, cand = (motion, candidates[name]) if name in chosen else (selection.motion, selection_candidates[name])
+        fit = first_fits[name] if name in chosen else _own_fit(samples, cand)
+        fits_for_plot.append(CandidateFit(name, samples.times_s, cand.edot, fit.fitted, fit.score, name in chosen))
     return RecognitionResult(
         method=method,
         tasks=detected,
@@ -51,6 +61,11 @@ def report(
         explained=norms[-1] <= epsilon,
         regularisation=_regularisation(problem, candidates, chosen, coefficients),
     )
+
+
+def _own_fit(motion: Motion, candidate: Candidate) -> BehaviourFit:
+    """Fit of eq. (8) on the candidate's own task-space motion J q̇."""
+    return fit_behaviour(candidate.edot, motion.times_s, motion.weights_s, candidate.eta)
 
 
 def _regularisation(problem: SelectionProblem, candidates: Candidates, chosen: list[str], coefficients: np.ndarray) -> dict | None:

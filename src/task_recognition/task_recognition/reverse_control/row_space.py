@@ -122,11 +122,12 @@ class RowSpace:
         (J x)·v = 0, so a Tikhonov term at the rank tolerance replaces the pseudo-inverse.
         """
         a = np.einsum("tkn,tnc->tkc", jacobian, self.columns)  # (T, k, 1+m)
-        gram = jacobian @ np.swapaxes(jacobian, 1, 2)  # (T, k, k)
+        jjt = jacobian @ np.swapaxes(jacobian, 1, 2)  # (T, k, k)
+        gram = jjt
         if self.basis.shape[2]:
             jq = jacobian @ self.basis  # (T, k, r)
             gram = gram - jq @ np.swapaxes(jq, 1, 2)
-        scale = np.trace(jacobian @ np.swapaxes(jacobian, 1, 2), axis1=1, axis2=2)
+        scale = np.trace(jjt, axis1=1, axis2=2)
         gram = gram + (RANK_TOLERANCE * np.maximum(scale, 1e-300))[:, None, None] * np.eye(gram.shape[1])
         coords = np.linalg.solve(gram, a)
         explained = np.einsum("t,tki,tkj->ij", self.weights, a, coords)
