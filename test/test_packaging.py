@@ -5,6 +5,7 @@
 """
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -30,21 +31,14 @@ EXECUTABLES = [
 EXE_IDS = [f'{pkg}/{exe}' for pkg, exe, _ in EXECUTABLES]
 
 
-def _module_file(pkg: str, module: str) -> Path:
-    """Source file of ``module`` inside ``src/<pkg>`` (a module file or a package ``__init__.py``)."""
-    base = REPO_ROOT / 'src' / pkg / Path(*module.split('.'))
-    return base.with_suffix('.py') if not base.is_dir() else base / '__init__.py'
-
-
-def _help_params() -> list:
-    """One case per executable; expected to fail (not enforced) only while its module is not written."""
-    params = []
-    for pkg, exe, module in EXECUTABLES:
-        path = _module_file(pkg, module)
-        marks = [] if path.exists() else [
-            pytest.mark.xfail(strict=False, reason=f'{path.relative_to(REPO_ROOT)} not written yet')]
-        params.append(pytest.param(pkg, exe, marks=marks, id=f'{pkg}/{exe}'))
-    return params
+@pytest.mark.parametrize(('pkg', 'exe', 'module'), EXECUTABLES, ids=EXE_IDS)
+def test_every_executable_module_is_in_the_source_tree_and_defines_main(pkg: str, exe: str, module: str) -> None:
+    """The module behind each console script exists in ``src/<pkg>`` and defines ``main``."""
+    spec = importlib.util.find_spec(module)
+    assert spec is not None and spec.origin is not None, f'{exe}: module {module} not found'
+    origin = Path(spec.origin).resolve()
+    assert origin.is_relative_to((REPO_ROOT / 'src' / pkg).resolve()), f'{exe}: {module} is {origin}'
+    assert 'def main(' in origin.read_text(encoding='utf-8'), f'{exe}: {origin} defines no main()'
 
 
 @pytest.fixture(scope='module', autouse=True)
@@ -100,7 +94,7 @@ def test_import_resolves_to_source_tree(pkg: str) -> None:
     assert Path(result.stdout.strip()).resolve().is_relative_to((REPO_ROOT / 'src' / pkg).resolve())
 
 
-@pytest.mark.parametrize(('pkg', 'exe'), _help_params())
+@pytest.mark.parametrize(('pkg', 'exe'), [(p, e) for p, e, _ in EXECUTABLES], ids=EXE_IDS)
 def test_executable_starts_with_help(pkg: str, exe: str, ros_env: dict[str, str]) -> None:
     """``<exe> --help`` exits 0 within 60 s and prints a usage text."""
     path = WS_INSTALL / pkg / 'lib' / pkg / exe

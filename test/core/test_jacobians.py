@@ -55,3 +55,56 @@ def test_every_task_jacobian_matches_finite_differences(pool, seed):
         numeric = numerical_jacobian(task, robot, q)
         assert analytic.shape == (task.dim, robot.nv)
         np.testing.assert_allclose(analytic, numeric, atol=1e-6, err_msg=f"task {task.name}")
+
+
+def test_recognizer_batched_gaze_jacobian_matches_finite_differences(pool):
+    """``PoolKinematics.gaze_jacobian`` (T, 2, nv), built from the camera placements and Jacobians of every
+    sample for a gazed point the recognizer estimates, is ∂s/∂q of the image point at each sample (locked
+    joints zeroed)."""
+    from task_recognition.motion import Motion
+    from task_recognition.reverse_control.kinematics import pool_kinematics
+
+    rng = np.random.default_rng(3)
+    robot = pool.robot
+    configurations = np.array([random_configuration(robot, rng) for _ in range(4)])
+    n = configurations.shape[0]
+    zeros = np.zeros(robot.nv)
+    motion = Motion(np.arange(n) * 0.01, np.full(n, 0.01), configurations, np.zeros((n, robot.nv)), zeros,
+                    np.zeros((robot.nv, robot.nv)), False)
+    gaze = next(task for task in pool.tasks if isinstance(task, GazeTask))
+    kin = pool_kinematics(motion, pool)
+    camera = Configuration(robot, configurations[0]).frame_placement(gaze.frame_id)
+    point = camera.act(np.array([0.1, 0.15, 1.2]))
+    batched = kin.gaze_jacobian(gaze.name, point)
+    assert batched.shape == (n, 2, robot.nv)
+    gaze.set_target(GazeTarget(point, np.zeros(2)))
+    for k, q in enumerate(configurations):
+        numeric = numerical_jacobian(gaze, robot, q) * robot.controlled_mask
+        np.testing.assert_allclose(batched[k], numeric, atol=1e-6, err_msg=f"sample {k}")
+
+
+def test_ik_residual_jacobian_through_dintegrate_matches_finite_differences(pool):
+    """The mocap IK's residual Jacobian J(q) · dIntegrate/dv at q = integrate(q₀, x), x ≠ 0, is the derivative
+    of its weighted residuals with respect to the tangent displacement x (central differences in x)."""
+    from task_recognition.config import config_file
+    from task_recognition.mocap_ik import MocapIK, load_tracked_bodies
+    from task_recognition.mocap_ik_problem import FrameProblem
+
+    rng = np.random.default_rng(4)
+    robot = pool.robot
+    ik = MocapIK(robot, load_tracked_bodies(config_file("mocap.yaml"), robot))
+    measured = Configuration(robot, random_configuration(robot, rng))
+    for task in ik.tasks:
+        task.set_target(measured.frame_placement(task.frame_id))
+    q0 = random_configuration(robot, rng)
+    problem = FrameProblem(ik, q0, ik.tasks, ik.columns)
+    x = rng.uniform(-0.2, 0.2, ik.columns.size)  # away from q₀: dIntegrate is not the identity there
+    analytic = problem.jacobian(x)
+    step = 1e-6
+    numeric = np.zeros_like(analytic)
+    for j in range(x.size):
+        dx = np.zeros_like(x)
+        dx[j] = step
+        numeric[:, j] = (problem.residual(x + dx) - problem.residual(x - dx)) / (2 * step)
+    assert analytic.shape == (6 * len(ik.tasks), ik.columns.size)
+    np.testing.assert_allclose(analytic, numeric, atol=1e-6)

@@ -16,7 +16,8 @@ from task_recognition import calibration_cli
 from task_recognition.calibration import MocapCalibration, calibrate, load_calibration
 from task_recognition.cli import run as cli_run
 from task_recognition.errors import ConfigError, SolverError
-from task_recognition.mocap_ik import IKOptions, IKStatus, MocapIK, solve_recording
+from task_recognition.mocap_ik import IKOptions, IKStatus, MocapIK
+from task_recognition.mocap_tracking import solve_recording
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 DURATION_S = 0.3  # [s] of motion: enough frames to exercise the warm start, cheap to solve
@@ -256,3 +257,14 @@ def test_paper_mocap_bags_hold_mocap_ik_output_and_ground_truth(robot, setup):
     err = np.delete(ik.positions - truth.positions, locked, axis=1)
     assert np.degrees(np.sqrt(np.mean(err**2))) < 1.0
     assert {t["name"] for t in read_ground_truth(bag)["tasks"]} == {"right_grab", "com", "two_feet"}
+
+
+def test_ik_option_defaults_are_those_of_config_mocap_ik_yaml():
+    """``IKOptions()`` (used when no options are given) and the installed ``config/mocap_ik.yaml`` agree on every
+    field, so the node, the benchmarks and the library solve the same problem."""
+    from dataclasses import asdict
+
+    from task_recognition.config import config_file
+    from task_recognition.mocap_ik import load_ik_options
+
+    assert asdict(load_ik_options(config_file("mocap_ik.yaml"))) == asdict(IKOptions())

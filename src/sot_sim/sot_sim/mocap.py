@@ -24,7 +24,8 @@ import pinocchio as pin
 from task_recognition.calibration import CalibrationResult, MocapCalibration, calibrate
 from task_recognition.config import load_yaml, require, typed_fields
 from task_recognition.errors import ConfigError
-from task_recognition.mocap_ik import IKOptions, IKTrajectory, MocapIK, check_bodies, solve_recording
+from task_recognition.mocap_ik import IKOptions, MocapIK, check_bodies
+from task_recognition.mocap_tracking import IKTrajectory, solve_recording
 from task_recognition.robot import RobotModel
 from task_recognition.trajectory import JointTrajectory
 
@@ -230,7 +231,7 @@ class MocapChainResult:
         trajectory: the IK output (actuated joints + base pose), failed frames left out.
         recording: the simulated mocap of the motion.
         calibration: the calibration estimated from the static recording.
-        ik: per-frame IK results (:class:`task_recognition.mocap_ik.IKTrajectory`).
+        ik: per-frame IK results (:class:`task_recognition.mocap_tracking.IKTrajectory`).
     """
 
     trajectory: JointTrajectory

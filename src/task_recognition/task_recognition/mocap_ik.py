@@ -12,7 +12,7 @@ The unknowns are the free flyer and every controlled joint (locked joints — th
 they are parametrised as a tangent displacement ``x`` of the warm start ``q₀`` (the previous frame):
 ``q = integrate(q₀, x)``, so the actuated bounds are boxes ``q_min − q₀ ≤ x ≤ q_max − q₀`` and the Jacobian
 is ``J(q) · dIntegrate/dv``. The bounded nonlinear least squares is solved by a bounded Levenberg–Marquardt
-(:meth:`_FrameProblem.solve_lm`: Marquardt-damped Gauss–Newton steps projected on the box, variables held at a
+(:meth:`~task_recognition.mocap_ik_problem.FrameProblem.solve_lm`: Marquardt-damped Gauss–Newton steps projected on the box, variables held at a
 bound removed from the step); a few iterations suffice from the warm start. ``solver: scipy_trf`` runs
 ``scipy.optimize.least_squares`` (trust-region reflective, analytic Jacobian) on the same residuals instead:
 it reaches the same minimum, but its per-iteration overhead (SVD of the scaled Jacobian, reflective step
@@ -29,31 +29,20 @@ measurement.
 from __future__ import annotations
 
 import enum
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import least_squares
 
-from .calibration import MocapCalibration
 from .config import load_yaml, require, typed_fields
 from .configuration import Configuration
 from .errors import ConfigError, SolverError
+from .mocap_ik_problem import FrameProblem
 from .robot import RobotModel
 from .tasks import PlacementTask
-from .trajectory import JointTrajectory
 
-
-LM_INITIAL_DAMPING = 1e-6  # Marquardt damping μ (relative to diag(JᵀJ)) at the start of a frame
-LM_MIN_DAMPING = 1e-12
-LM_MAX_DAMPING = 1e8  # beyond this no descent step exists at double precision
-LM_DAMPING_DECREASE = 0.1
-LM_DAMPING_INCREASE = 10.0
-LM_ABSOLUTE_DAMPING = 1e-12  # keeps the normal equations definite for weakly observed joints
-LM_ZERO_COST = 1e-28  # a cost this small is exact to double precision
 SOLVERS = ("lm", "scipy_trf")
 
 
@@ -154,7 +143,7 @@ class IKFrame:
         max_position_residual_m: largest body position error after the fit [m] (nan if not solved).
         iterations: Jacobian evaluations used.
         message: human-readable detail for a failure.
-        solve_time_s: wall time of the frame (calibration + solve) when run by :func:`solve_recording` [s].
+        solve_time_s: wall time of the frame (calibration + solve) when run by a :class:`MocapTracker` [s].
     """
 
     status: IKStatus
@@ -195,8 +184,8 @@ class MocapIK:
         self._v_index = np.array(
             [self.model.joints[j].idx_v for j in range(first, self.model.njoints)], dtype=int
         )
-        weights = np.array([self.options.position_weight] * 3 + [self.options.orientation_weight] * 3)
-        self._weights = weights
+        # [w_p · v; w_o · ω] weights of one body's SE(3) error (6,)
+        self.body_weights = np.array([self.options.position_weight] * 3 + [self.options.orientation_weight] * 3)
         # moves[b, v]: tangent direction v moves body b (v belongs to a joint supporting the body's link)
         self._moves = np.zeros((len(self.bodies), self.model.nv), dtype=bool)
         for b, task in enumerate(self.tasks):
@@ -252,7 +241,7 @@ class MocapIK:
         lb = np.where(np.isfinite(self._lower_v), self._lower_v - self._v_of(q0), -np.inf)[cols]
         ub = np.where(np.isfinite(self._upper_v), self._upper_v - self._v_of(q0), np.inf)[cols]
         lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)  # q0 is clipped: 0 is feasible
-        problem = _FrameProblem(self, q0, active, cols)
+        problem = FrameProblem(self, q0, active, cols)
         try:
             if self.options.solver == "scipy_trf":
                 x, iterations = problem.solve_scipy(lb, ub, self.options)
@@ -280,154 +269,3 @@ class MocapIK:
         out = np.zeros(self.model.nv)
         out[self._v_index] = q[self._q_index]
         return out
-
-
-class _FrameProblem:
-    """The stacked, weighted residuals of one frame as a function of the tangent displacement ``x`` (n,) of ``q0``."""
-
-    def __init__(self, ik: MocapIK, q0: np.ndarray, active: list[PlacementTask], cols: np.ndarray) -> None:
-        self.ik, self.q0, self.active, self.cols = ik, q0, active, cols
-        self.weights = np.tile(ik._weights, len(active))  # (6m,)
-        self._key: bytes | None = None
-        self._conf: Configuration | None = None
-        self._v = np.zeros(ik.model.nv)
-
-    def _update(self, x: np.ndarray) -> Configuration:
-        key = x.tobytes()
-        if key != self._key:
-            self._v[self.cols] = x
-            self._conf = Configuration(self.ik.robot, pin.integrate(self.ik.model, self.q0, self._v), self.ik.data)
-            self._key = key
-        return self._conf
-
-    def configuration(self, x: np.ndarray) -> np.ndarray:
-        return self._update(x).q.copy()
-
-    def residual(self, x: np.ndarray) -> np.ndarray:
-        """Weighted PlacementTask errors of the visible bodies (6m,): eq. (10)'s terms."""
-        conf = self._update(x)
-        return np.concatenate([task.compute_error(conf) for task in self.active]) * self.weights
-
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """∂residual/∂x (6m, n): PlacementTask Jacobians (Jlog6 · J_frame) times dIntegrate/dv."""
-        conf = self._update(x)
-        jac = np.vstack([task.compute_jacobian(conf) for task in self.active])  # (6m, nv)
-        self._v[self.cols] = x
-        d_integrate = pin.dIntegrate(self.ik.model, self.q0, self._v, pin.ArgumentPosition.ARG1)
-        return (jac * self.weights[:, None]) @ d_integrate[:, self.cols]
-
-    def solve_lm(self, lb: np.ndarray, ub: np.ndarray, options: IKOptions) -> tuple[np.ndarray, int]:
-        """Bounded Levenberg–Marquardt: Marquardt-scaled damped Gauss–Newton steps, projected on the box
-        ``lb ≤ x ≤ ub`` (eq. 11), with the variables held at a bound by the gradient removed from the step."""
-        x = np.zeros(self.cols.size)
-        r = self.residual(x)
-        cost = float(r @ r)
-        damping = LM_INITIAL_DAMPING
-        iterations = 0
-        while iterations < options.max_iterations and cost > LM_ZERO_COST:
-            jac = self.jacobian(x)
-            iterations += 1
-            grad = jac.T @ r
-            blocked = ((x <= lb) & (grad > 0.0)) | ((x >= ub) & (grad < 0.0))
-            free = ~blocked
-            jf = jac[:, free]
-            hess = jf.T @ jf
-            improved = False
-            while damping <= LM_MAX_DAMPING:
-                lhs = hess + np.diag(damping * np.diag(hess) + LM_ABSOLUTE_DAMPING)
-                step = np.zeros_like(x)
-                step[free] = -np.linalg.solve(lhs, grad[free])
-                x_new = np.clip(x + step, lb, ub)
-                r_new = self.residual(x_new)
-                cost_new = float(r_new @ r_new)
-                if cost_new < cost:
-                    improved = True
-                    damping = max(damping * LM_DAMPING_DECREASE, LM_MIN_DAMPING)
-                    break
-                damping *= LM_DAMPING_INCREASE
-            if not improved:
-                break  # no descent left at this precision: x is a (bounded) minimum
-            moved = float(np.linalg.norm(x_new - x))
-            decrease = cost - cost_new
-            x, r, cost = x_new, r_new, cost_new
-            if moved <= options.tolerance * (options.tolerance + float(np.linalg.norm(x))) or decrease <= options.tolerance * cost:
-                break
-        return x, iterations
-
-    def solve_scipy(self, lb: np.ndarray, ub: np.ndarray, options: IKOptions) -> tuple[np.ndarray, int]:
-        """``scipy.optimize.least_squares`` (trust-region reflective with bounds, analytic Jacobian)."""
-        result = least_squares(
-            self.residual, np.zeros(self.cols.size), jac=self.jacobian, bounds=(lb, ub), method="trf",
-            ftol=options.tolerance, xtol=options.tolerance, gtol=options.tolerance, max_nfev=options.max_iterations,
-        )
-        if result.status < 0:
-            raise SolverError(result.message)
-        return result.x, int(result.njev or result.nfev)
-
-
-@dataclass
-class IKTrajectory:
-    """IK of a whole recording.
-
-    Attributes:
-        trajectory: the solved frames as a joint trajectory with base poses (failed frames left out).
-        configurations: the solved configurations (T_ok, nq).
-        frames: per input frame, its :class:`IKFrame` (same order as the input).
-    """
-
-    trajectory: JointTrajectory
-    configurations: np.ndarray
-    frames: list[IKFrame] = field(default_factory=list)
-
-    @property
-    def failures(self) -> list[tuple[int, IKFrame]]:
-        return [(k, f) for k, f in enumerate(self.frames) if not f.ok]
-
-    @property
-    def ok_mask(self) -> np.ndarray:
-        return np.array([f.ok for f in self.frames], dtype=bool)
-
-
-def solve_recording(
-    ik: MocapIK,
-    calibration: MocapCalibration,
-    times_s: np.ndarray,
-    poses: np.ndarray,
-    q_start: np.ndarray | None = None,
-    source: str = "mocap",
-) -> IKTrajectory:
-    """IK of every frame of a mocap recording ``poses`` (T, B, 7) [xyzquat, NaN when occluded], warm-started from
-    the previous solved frame; until one is solved, frames start from :meth:`MocapIK.cold_start` of ``q_start``."""
-    poses = np.asarray(poses, dtype=float)
-    times_s = np.asarray(times_s, dtype=float)
-    if poses.ndim != 3 or poses.shape[1:] != (len(ik.bodies), 7) or poses.shape[0] != times_s.size:
-        msg = f"{source}: mocap poses have shape {poses.shape}, expected ({times_s.size}, {len(ik.bodies)}, 7)"
-        raise SolverError(msg)
-    q_warm = np.asarray(q_start if q_start is not None else ik.robot.q_reference, dtype=float)
-    frames: list[IKFrame] = []
-    solved: list[np.ndarray] = []
-    for k in range(times_s.size):
-        start = time.perf_counter()
-        targets = calibration.apply(ik.bodies, poses[k])
-        if not solved:  # until a frame is solved, start each frame afresh from its own measurement
-            q_warm = ik.cold_start(targets, q_start)
-        frame = ik.solve(targets, q_warm)
-        frame.solve_time_s = time.perf_counter() - start
-        frames.append(frame)
-        if frame.ok:
-            q_warm = frame.q
-            solved.append(frame.q)
-    if not solved:
-        msg = f"{source}: no frame of {times_s.size} could be solved (first failure: {frames[0].status.value}: {frames[0].message})"
-        raise SolverError(msg)
-    configurations = np.array(solved)
-    ok = np.array([f.ok for f in frames])
-    trajectory = configurations_to_trajectory(ik.robot, times_s[ok], configurations, source)
-    return IKTrajectory(trajectory, configurations, frames)
-
-
-def configurations_to_trajectory(robot: RobotModel, times_s: np.ndarray, configurations: np.ndarray, source: str) -> JointTrajectory:
-    """A :class:`JointTrajectory` (actuated joints + base pose) from configurations (T, nq)."""
-    idx = robot.joint_q_indices(robot.actuated_joints)
-    base = configurations[:, :7].copy() if robot.free_flyer else None
-    return JointTrajectory(times_s, list(robot.actuated_joints), np.ascontiguousarray(configurations[:, idx]), base, source)

@@ -21,7 +21,8 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from ..errors import ConfigError
-from ..mocap_ik import IKOptions, MocapIK, load_ik_options, solve_recording
+from ..mocap_ik import IKOptions, MocapIK, load_ik_options
+from ..mocap_tracking import solve_recording
 from ..robot import RobotModel
 
 DEFAULT_SCENARIOS = "2b,3b"
