@@ -45,6 +45,7 @@ ROSDEP_KEYS: dict[str, str | None] = {
     "dask": None,
     "distributed": None,
     "meshcat": None,
+    "threadpoolctl": None,  # BLAS threads of recognize()
     "sot_sim": None,  # task_recognition's demo and benchmarks use the simulator: a package.xml cycle is not allowed
 }
 # resources named in config/ (package:// URLs), not imported: package -> rosdep keys

@@ -32,7 +32,7 @@
   <exec_depend>coal</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <!-- pip only (no rosdep key in ros/rosdistro; requirements.txt installs them): mcap, pin-pink,
-       meshcat, u-msgpack-python, fast-simplification, dask, distributed -->
+       meshcat, u-msgpack-python, fast-simplification, dask, distributed, threadpoolctl -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
