@@ -15,8 +15,9 @@ from .robot import RobotModel
 class Configuration:
     """Kinematic quantities of ``robot`` at ``q`` (nq,).
 
-    Construction runs ``computeJointJacobians`` (which includes forward kinematics) and
-    ``updateFramePlacements``; the centre of mass and its Jacobian are computed on first request.
+    Construction runs ``computeJointJacobians`` (which includes forward kinematics); a frame's placement
+    (``updateFramePlacement`` of that frame alone), its Jacobian, the centre of mass and its Jacobian are
+    computed on first request.
     Returned placements and arrays are never views of pinocchio's buffers, which the next call overwrites;
     frame placements and Jacobians are shared by the tasks of one configuration (read-only by convention).
     """
@@ -27,7 +28,6 @@ class Configuration:
         self.data = data if data is not None else self.model.createData()
         self.q = np.array(q, dtype=float)
         pin.computeJointJacobians(self.model, self.data, self.q)
-        pin.updateFramePlacements(self.model, self.data)
         self._com: np.ndarray | None = None
         self._jcom: np.ndarray | None = None
         self._frame_jacobians: dict[int, np.ndarray] = {}
@@ -37,7 +37,7 @@ class Configuration:
         """``oMf``: placement of frame ``frame_id`` in the world (a copy, shared by the tasks of this frame)."""
         placement = self._frame_placements.get(frame_id)
         if placement is None:
-            placement = pin.SE3(self.data.oMf[frame_id])
+            placement = pin.updateFramePlacement(self.model, self.data, frame_id)  # a copy
             self._frame_placements[frame_id] = placement
         return placement
 

@@ -74,24 +74,25 @@ def pool_kinematics(motion: Motion, pool: TaskPool, names: list[str] | None = No
             task.hold(conf0)
             initial[name] = task.get_target()
     support.hold(conf0)
-    n = motion.n_samples
-    jac = {name: np.zeros((n, t.dim, robot.nv)) for name, t in tasks.items() if not isinstance(t, GazeTask)}
+    jac: dict[str, list[np.ndarray]] = {name: [] for name, t in tasks.items() if not isinstance(t, GazeTask)}
     gaze = {name: t for name, t in tasks.items() if isinstance(t, GazeTask)}
-    rot = {name: np.zeros((n, 3, 3)) for name in gaze}
-    pos = {name: np.zeros((n, 3)) for name in gaze}
-    cam = {name: np.zeros((n, 6, robot.nv)) for name in gaze}
-    sup = np.zeros((n, support.dim, robot.nv))
-    for k in range(n):
-        conf = Configuration(robot, motion.configurations[k], data)
-        for name in jac:
-            jac[name][k] = tasks[name].compute_jacobian(conf)
+    rot: dict[str, list[np.ndarray]] = {name: [] for name in gaze}
+    pos: dict[str, list[np.ndarray]] = {name: [] for name in gaze}
+    cam: dict[str, list[np.ndarray]] = {name: [] for name in gaze}
+    sup: list[np.ndarray] = []
+    jac_tasks = [(tasks[name], rows) for name, rows in jac.items()]
+    for q in motion.configurations:
+        conf = Configuration(robot, q, data)
+        for task, rows in jac_tasks:
+            rows.append(task.compute_jacobian(conf))
         for name, task in gaze.items():
             placement = conf.frame_placement(task.frame_id)
-            rot[name][k], pos[name][k] = placement.rotation, placement.translation
-            cam[name][k] = conf.frame_jacobian(task.frame_id)
-        sup[k] = support.compute_jacobian(conf)
-    for name in jac:
-        jac[name] *= mask
-    for name in cam:
-        cam[name] *= mask
-    return PoolKinematics(tasks, initial, jac, rot, pos, cam, sup * mask)
+            rot[name].append(placement.rotation.copy())  # views of the placement otherwise
+            pos[name].append(placement.translation.copy())
+            cam[name].append(conf.frame_jacobian(task.frame_id))
+        sup.append(support.compute_jacobian(conf))
+    stacked = {name: np.array(rows) * mask for name, rows in jac.items()}  # (T, k, nv), locked joints zeroed
+    rot_t = {name: np.array(rows) for name, rows in rot.items()}
+    pos_t = {name: np.array(rows) for name, rows in pos.items()}
+    cam_t = {name: np.array(rows) * mask for name, rows in cam.items()}
+    return PoolKinematics(tasks, initial, stacked, rot_t, pos_t, cam_t, np.array(sup) * mask)
