@@ -73,10 +73,21 @@ def test_split_publishers_are_merged_and_a_stream_joined_mid_motion_is_refused(r
         result = ros.messages["/recognizer/detected_tasks"][-1]
         assert sorted(s.name for s in result.status) == truth_2a, log.read_text()[-2000:]
         assert result.header.stamp.sec > 0  # stamped with the motion's last sample, not 0
-        report = json.loads(ros.messages["/recognizer/report"][-1].data)
-        stream = report["stream"]  # every sample accounted for: merged, or counted (a part retransmitted late)
-        assert stream["samples"] + stream["incomplete"] + stream["lost"] >= first.n_samples - 1, stream
+        # every sample accounted for: merged, or counted (a part retransmitted late). The report's counters are
+        # those of the moment its motion ended, before the last rest samples came in (on a quiet machine the
+        # analysis is done first): read the stream's own counters (/diagnostics, once a second) once they cover it
+        def counters() -> dict:
+            found = [status_values(s) for m in ros.messages["/diagnostics"] for s in m.status if "joint_states" in s.name]
+            return {k: float(v) for k, v in found[-1].items()} if found else {}
+
+        def complete() -> bool:
+            c = counters()
+            return bool(c) and c["samples"] + c["incomplete"] + c["lost"] >= first.n_samples - 1
+
+        assert ros.spin_until(complete, 10.0), counters()
+        stream = counters()
         assert stream["samples"] >= 0.95 * first.n_samples and stream["restarts"] == 0, stream
+        assert json.loads(ros.messages["/recognizer/report"][-1].data)["stream"]["restarts"] == 0
 
         later_ns = T0_NS + int(round((first.times_s[-1] - first.times_s[0] + 2.0) * 1e9))
         _publish_split(ros, publishers, second, int(round(0.8 * 200)), later_ns)  # 0.5 s standing + 0.3 s moving
