@@ -96,13 +96,13 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     kin = pool_kinematics(motion, pool, chosen)  # the support and the selected tasks only, on every sample
     if mask is not None:
         kin = masked_kinematics(kin, mask)
-    full = SelectionProblem(motion, kin, options.epsilon, reg, change)
     candidates = build_candidates(kin, motion, {n: p for n, p in coarse_candidates.gaze_points.items() if n in chosen})
     if options.switches:
         local = SelectionProblem(motion, kin, options.epsilon)  # per-sample residuals (no global regressors)
         indices = switch_indices(local, candidates, chosen)
         if indices:
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
+    full = SelectionProblem(motion, kin, options.epsilon, reg, change)
     result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates)
     result.warnings[:0] = warnings
     return result
