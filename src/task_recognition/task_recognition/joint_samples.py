@@ -8,8 +8,9 @@ result's ``warnings``. It never invents a value: a sample that cannot be complet
 counted), never filled with a reference value.
 
 * :class:`JointStateAssembler` merges the messages of one stamp by joint name (as ``joint_state_publisher``
-  does), within a small window of stamps so that a late partial message still finds its sample; a joint given
-  twice with the same value is taken once, with different values the stamp is ambiguous and dropped.
+  does, on :class:`~task_recognition.stamp_merge.PartialSamples`, the live stream's merge too), within a small
+  window of stamps so that a late partial message still finds its sample; a joint given twice with the same
+  value is taken once, with different values the stamp is ambiguous and dropped.
 * :class:`SpikeFilter` drops isolated samples that no motion of the robot can produce: a step faster than the
   joint's velocity limit (URDF ``velocity``, pinocchio ``model.velocityLimit``) away from *both* neighbours,
   while the neighbours themselves are consistent. A jump that is not isolated (the data change for good) is a
@@ -27,6 +28,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import TrajectoryError
+from .stamp_merge import PartialSamples
 
 STAMP_WINDOW = 16  # stamps kept open for late partial messages of the same stamp
 LEARN_MESSAGES = 64  # without a given joint list, the joints are the names of the first messages
@@ -90,7 +92,7 @@ class JointStateAssembler:
         self.joints: list[str] | None = list(joints) if joints is not None else None
         self._index: dict[str, int] = {}
         self._learning: list[tuple[int, list[str], np.ndarray]] = []
-        self._open: OrderedDict[int, np.ndarray] = OrderedDict()  # stamp -> positions (NaN = not yet given)
+        self._open = PartialSamples(0)  # exact stamps; +inf in a row: poisoned (dropped when released)
         self._last_emitted: int | None = None
         self.t0_ns = t0_ns
         self.messages = 0
@@ -104,7 +106,7 @@ class JointStateAssembler:
             joints = list(dict.fromkeys(joints))
         self.joints = joints
         self._index = {name: k for k, name in enumerate(joints)}
-
+        self._open.reset(len(joints))
     def _t(self, stamp_ns: int) -> float:
         if self.t0_ns is None:
             self.t0_ns = stamp_ns
@@ -149,12 +151,7 @@ class JointStateAssembler:
             else:
                 self.log.add(f"JointState messages dropped: stamp older than the {self.window} open samples", t_s)
             return []
-        row = self._open.get(stamp_ns)
-        if row is None:
-            row = np.full(len(self.joints), np.nan)
-            self._open[stamp_ns] = row
-            if len(self._open) > 1 and stamp_ns < next(reversed(self._open)):
-                self._open = OrderedDict(sorted(self._open.items()))
+        row = self._open.row(stamp_ns) if stamp_ns in self._open else self._open.open(stamp_ns)
         for name, value in zip(names, values):
             k = self._index.get(name)
             if k is None:
@@ -175,12 +172,9 @@ class JointStateAssembler:
 
     def _emit(self, final: bool) -> list[tuple[int, np.ndarray]]:
         out = []
-        while self._open:
-            stamp_ns, row = next(iter(self._open.items()))
-            complete = not np.isnan(row).any()
-            if not final and not complete and len(self._open) <= self.window:
-                break  # an incomplete sample waits (and the samples after it) while it is in the window
-            del self._open[stamp_ns]
+        # an incomplete sample waits (and the samples after it) while it is in the window
+        waits = None if final else (lambda _: len(self._open) <= self.window)
+        for stamp_ns, row, complete in self._open.release(waits=waits):
             self._last_emitted = stamp_ns
             self.stamps += 1
             if np.isinf(row).all():

@@ -37,7 +37,6 @@ What it does with the stream, in order:
 
 from __future__ import annotations
 
-import bisect
 from collections import deque
 from dataclasses import dataclass, field, fields
 from typing import Callable, Sequence
@@ -46,6 +45,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .segmentation import MotionSegmenter, Segment, SegmentationParams
+from .stamp_merge import PartialSamples
 from .trajectory import JointTrajectory
 
 NS = 1_000_000_000
@@ -154,15 +154,6 @@ Event = Notice | MotionReady | MotionRefused
 
 
 @dataclass
-class _Pending:
-    """A sample being assembled from its parts."""
-
-    stamp_ns: int
-    values: np.ndarray  # (n,) NaN where no part gave the joint yet
-    filled: int = 0
-
-
-@dataclass
 class _Awaiting:
     segment: Segment
     warnings: list[str]
@@ -206,8 +197,7 @@ class StreamSession:
         self._column: dict[str, int] = {}
         self._layouts: dict[tuple[str, ...], tuple[np.ndarray, bool] | None] = {}
         self._stamped: bool | None = None  # decided by the first message
-        self._pending: list[int] = []  # stamps of the samples being held, sorted
-        self._held: dict[int, _Pending] = {}
+        self._held = PartialSamples(0)  # samples being assembled from their parts (tolerance: _set_stamped)
         self._newest_ns: int | None = None  # newest stamp of the current run
         self._released_ns: int | None = None  # last stamp handed on
         self._restart_candidate: tuple[int, tuple[str, ...], np.ndarray] | None = None
@@ -246,7 +236,7 @@ class StreamSession:
             self._reject("non-finite position")
             return
         if self._stamped is None:
-            self._stamped = stamp_ns != 0
+            self._set_stamped(stamp_ns != 0)
             if not self._stamped:
                 self._notice("info", f"{self.source}: header stamps are 0: the stream is unstamped, samples are "
                                      "stamped on arrival", "unstamped")
@@ -254,12 +244,17 @@ class StreamSession:
             if stamp_ns != 0:
                 self._notice("warn", f"{self.source}: a stamped message in an unstamped stream: stamps used from "
                                      "now on, buffer restarted", "stamped")
-                self._stamped = True
+                self._set_stamped(True)
                 self._restart("the stream became stamped")
             else:
                 stamp_ns = int(round(now_s * NS))
         self._on_message(int(stamp_ns), key, positions)
         self._feed_if_due()
+
+    def _set_stamped(self, stamped: bool) -> None:
+        """Stamped parts merge within ``merge_tolerance_s``; arrival-stamped ones within the reorder window."""
+        self._stamped = stamped
+        self._held.tolerance_ns = int((self.params.merge_tolerance_s if stamped else self.params.reorder_window_s) * NS)
 
     def base_pose(self, stamp_ns: int, pose: Sequence[float], now_s: float) -> None:
         """One base placement ``[x, y, z, qx, qy, qz, qw]`` stamped ``stamp_ns`` [ns]; arrival [s]."""
@@ -354,16 +349,14 @@ class StreamSession:
         for name in new:  # still assembling the first samples: widen what is held
             self._column[name] = len(self._names)
             self._names.append(name)
-        for pending in self._held.values():
-            pending.values = np.concatenate([pending.values, np.full(len(new), np.nan)])
+        self._held.widen(len(new))
         self._layouts.clear()
 
     def _new_joint_set(self, names: list[str]) -> None:
         self._names = list(names)
         self._column = {name: k for k, name in enumerate(self._names)}
         self._layouts.clear()
-        self._held.clear()
-        self._pending.clear()
+        self._held.reset(len(self._names))
         self._feed_t.clear()
         self._feed_q.clear()
         self.segmenter = None
@@ -389,66 +382,42 @@ class StreamSession:
 
     def _is_old(self, stamp_ns: int) -> bool:
         return self._released_ns is not None and stamp_ns <= self._released_ns and \
-            not (self._held and self._match(stamp_ns) is not None)
-
-    def _match(self, stamp_ns: int, columns: np.ndarray | None = None) -> int | None:
-        """Stamp of the held sample that a part stamped ``stamp_ns`` (joints ``columns``) completes: the nearest
-        within the merge tolerance that has none of these joints yet (None: it is a new sample)."""
-        if not self._pending:
-            return None
-        tolerance = int(self.params.merge_tolerance_s * NS) if self._stamped else int(self.params.reorder_window_s * NS)
-        k = bisect.bisect_left(self._pending, stamp_ns - tolerance)
-        best = None
-        while k < len(self._pending) and self._pending[k] <= stamp_ns + tolerance:
-            candidate = self._pending[k]
-            free = columns is None or np.isnan(self._held[candidate].values[columns]).all()
-            if free and (best is None or abs(candidate - stamp_ns) < abs(best - stamp_ns)):
-                best = candidate
-            k += 1
-        return best
+            not (len(self._held) and self._held.match(stamp_ns) is not None)
 
     def _place(self, stamp_ns: int, columns: np.ndarray, positions: np.ndarray, complete: bool) -> None:
         """Hold the message as a new sample, or as the missing part of the held sample of its stamp."""
-        if stamp_ns in self._held and (complete or not np.isnan(self._held[stamp_ns].values[columns]).all()):
+        if stamp_ns in self._held and (complete or self._held.overlaps(stamp_ns, columns)):
             self.stats.duplicates += 1
             self._notice("warn", f"{self.source}: joints received twice for stamp {stamp_ns / NS:.6f} s: first "
                                  "values kept", "duplicate")
             return
-        match = None if complete else self._match(stamp_ns, columns)
+        match = None if complete else self._held.match(stamp_ns, columns)
         if match is None:
-            values = np.empty(len(self._names)) if complete else np.full(len(self._names), np.nan)
-            values[columns] = positions
-            self._held[stamp_ns] = _Pending(stamp_ns, values, columns.size)
-            bisect.insort(self._pending, stamp_ns)
-            if len(self._pending) > self.params.max_pending:
-                self._release(self._pending[0])
+            self._held.open(stamp_ns, columns, positions)
+            if len(self._held) > self.params.max_pending:
+                self._release(self._held.oldest)
             return
-        pending = self._held[match]
-        pending.values[columns] = positions
-        pending.filled += columns.size
+        self._held.fill(match, columns, positions)
 
     # ------------------------------------------------------------------------------------ order and time
     def _release(self, upto_ns: int | None) -> None:
         """Hand on the held samples stamped at or before ``upto_ns`` (all if None), in stamp order. A sample still
         waiting for a part blocks the ones after it until ``merge_wait_s`` of newer stamps have come."""
-        n = len(self._names)
         give_up = None if upto_ns is None or self._newest_ns is None else \
             self._newest_ns - int(self.params.merge_wait_s * NS)
-        if self._released_ns is None and give_up is not None and self._pending and self._pending[0] > give_up:
+        if self._released_ns is None and give_up is not None and len(self._held) and self._held.oldest > give_up:
             return  # the stream's first samples: every publisher gets merge_wait_s to show its joints
-        while self._pending and (upto_ns is None or self._pending[0] <= upto_ns):
-            if give_up is not None and self._held[self._pending[0]].filled < n and self._pending[0] > give_up:
-                break  # its other part may still come (a publisher that lags)
-            stamp_ns = self._pending.pop(0)
-            pending = self._held.pop(stamp_ns)
-            if pending.filled < n:
-                self._incomplete(stamp_ns, pending)
+        # an incomplete sample's other part may still come (a publisher that lags)
+        waits = None if give_up is None else (lambda stamp_ns: stamp_ns > give_up)
+        for stamp_ns, values, complete in self._held.release(upto_ns, waits):
+            if not complete:
+                self._incomplete(stamp_ns, values)
                 continue
             self._missing_streak = 0
-            self._accept(stamp_ns, pending.values)
+            self._accept(stamp_ns, values)
 
-    def _incomplete(self, stamp_ns: int, pending: _Pending) -> None:
-        missing = frozenset(self._names[k] for k in np.flatnonzero(np.isnan(pending.values)))
+    def _incomplete(self, stamp_ns: int, values: np.ndarray) -> None:
+        missing = frozenset(self._names[k] for k in np.flatnonzero(np.isnan(values)))
         self.stats.incomplete += 1
         self._loss(stamp_ns, "incomplete", 1)
         self._missing_streak = self._missing_streak + 1 if missing == self._missing_names else 1
@@ -538,8 +507,7 @@ class StreamSession:
         self._close("stream_restarted")
         if self.segmenter is not None:
             self.segmenter.reset()
-        self._held.clear()
-        self._pending.clear()
+        self._held.reset()
         self._newest_ns = None
         self._released_ns = None
         self._steps.clear()
