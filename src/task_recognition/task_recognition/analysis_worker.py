@@ -17,7 +17,7 @@ from pathlib import Path
 from .pool import TaskPool, load_pool
 from .results import RecognitionResult
 from .reverse_control import RecognitionOptions, recognize
-from .stream import decimated
+from .trajectory import decimated
 from .trajectory import JointTrajectory
 
 _POOL: TaskPool | None = None

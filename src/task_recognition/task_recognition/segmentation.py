@@ -27,7 +27,7 @@ is the caller's decision (the live :mod:`~task_recognition.stream` session refus
 
 Base placements (when the source has them) arrive on their own stream: :meth:`MotionSegmenter.add_base_pose`
 keeps them in a second bounded buffer and each segment gets, per joint sample, the pose of the same stamp
-(within ``BASE_MATCH_TOLERANCE_S``); if any sample has none, the segment carries no base poses at all and the
+(within :data:`~task_recognition.base_poses.BASE_MATCH_TOLERANCE_S`); if any sample has none, the segment carries no base poses at all and the
 base is reconstructed from the support foot (:func:`~task_recognition.trajectory.to_configurations`). No pose is
 ever borrowed from another stamp: a "settled" exponential tail still moves (below the speed threshold), and a
 stale base pose there would be read as motion. When the joint stream runs ahead of the base stream (a burst, or
@@ -40,128 +40,17 @@ Nothing here knows about ROS: the stream session (or ``analyze``) feeds stamped 
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
 
-from .errors import ConfigError, TrajectoryError
+from .base_poses import BasePoseBuffer
+from .errors import TrajectoryError
+from .joint_speed import onset_index, window_speeds
+from .segments import AddResult, BatchResult, Segment, SegmentationParams
 from .trajectory import JointTrajectory
 
-NOISE_FLOOR_SIGMAS = 5.0  # a joint's speed counts only this many standard deviations above its noise
 NOISE_MEMORY_SAMPLES = 400  # the position noise is a running mean over about this many samples
-DIRECT_SPEED_SAMPLES = 4  # batches of at most this many new samples get one direct fit per sample
-BASE_MATCH_TOLERANCE_S = 5e-4  # a base pose belongs to a joint sample if their stamps differ by at most this [s]
-ONSET_NOISE_SIGMAS = 4.0  # a sample has left the rest once a joint is farther than this many σ of the rest noise
-ONSET_FLOOR_RAD = 1e-7  # ... and farther than this (noise-free data) [rad]
-
-
-@dataclass(frozen=True)
-class SegmentationParams:
-    """Thresholds of the segmentation (validated by :meth:`validate`).
-
-    Attributes:
-        speed_threshold: joint speed above which the robot is moving [rad/s].
-        settle_time_s: how long the speed must stay below the threshold for a motion to end [s].
-        speed_window_s: window of the least-squares speed estimate [s].
-        pre_roll_s: extra samples looked at before the trigger (beyond the speed window) for the onset [s].
-        max_buffer_samples: capacity of the buffer; the oldest samples are dropped beyond it.
-        min_motion_samples: motions with fewer samples are discarded (a bump, not a motion).
-    """
-
-    speed_threshold: float = 0.05
-    settle_time_s: float = 0.5
-    speed_window_s: float = 0.1
-    pre_roll_s: float = 0.05
-    max_buffer_samples: int = 20000
-    min_motion_samples: int = 20
-
-    def validate(self, where: str = "segmentation") -> None:
-        """Raise a :class:`ConfigError` naming the first invalid field."""
-        checks = [
-            ("speed_threshold", self.speed_threshold > 0.0, "must be > 0 [rad/s]"),
-            ("settle_time_s", self.settle_time_s > 0.0, "must be > 0 [s]"),
-            ("speed_window_s", self.speed_window_s > 0.0, "must be > 0 [s]"),
-            ("pre_roll_s", self.pre_roll_s >= 0.0, "must be >= 0 [s]"),
-            ("max_buffer_samples", self.max_buffer_samples >= 10, "must be >= 10"),
-            ("min_motion_samples", self.min_motion_samples >= 3, "must be >= 3"),
-        ]
-        for name, ok, rule in checks:
-            value = getattr(self, name)
-            if not ok or not np.isfinite(value):
-                msg = f"{where}: {name}={value!r} {rule}"
-                raise ConfigError(msg)
-
-
-@dataclass
-class Segment:
-    """One segmented motion.
-
-    Attributes:
-        trajectory: the samples of the motion, from its onset (last rest sample) to the settle margin.
-        trigger_s: stamp at which the speed crossed the threshold [s].
-        end_reason: ``settled`` (speed below threshold for the settle time), ``stream_stopped``
-            (:meth:`MotionSegmenter.close`, or the caller's own reason passed to it) or ``buffer``
-            (snapshot of the buffer, no motion detected).
-        truncated: the buffer overflowed during the motion: its beginning was dropped.
-        settled_from_s: stamp from which the speed stayed below the threshold (``settled`` only) [s].
-        rest_before: rest was seen before the trigger (False: the start of the motion was missed).
-    """
-
-    trajectory: JointTrajectory
-    trigger_s: float
-    end_reason: str
-    truncated: bool = False
-    settled_from_s: float | None = None
-    rest_before: bool = True
-
-    @property
-    def start_s(self) -> float:
-        return float(self.trajectory.times_s[0])
-
-    @property
-    def end_s(self) -> float:
-        return float(self.trajectory.times_s[-1])
-
-    @property
-    def n_samples(self) -> int:
-        return self.trajectory.n_samples
-
-    def describe(self) -> dict[str, object]:
-        """JSON-friendly summary (for the recognizer's report)."""
-        return {
-            "start_s": self.start_s,
-            "end_s": self.end_s,
-            "trigger_s": self.trigger_s,
-            "samples": self.n_samples,
-            "end_reason": self.end_reason,
-            "truncated": self.truncated,
-            "rest_before": self.rest_before,
-        }
-
-
-@dataclass
-class AddResult:
-    """What one :meth:`MotionSegmenter.add` call changed."""
-
-    started: bool = False  # a motion started at this sample
-    segment: Segment | None = None  # a motion ended at this sample
-    discarded: int = 0  # a motion ended but had fewer than min_motion_samples samples
-    dropped: int = 0  # samples dropped from the buffer by this call (buffer full)
-    rejected: str = ""  # why the sample was not used (non-increasing stamp, wrong size)
-
-
-@dataclass
-class BatchResult:
-    """What one :meth:`MotionSegmenter.add_many` call changed (events in stamp order)."""
-
-    started_s: list[float] = field(default_factory=list)  # trigger stamps of the motions that started
-    segments: list[Segment] = field(default_factory=list)  # motions that ended
-    discarded: list[int] = field(default_factory=list)  # sample counts of motions too short to keep
-    dropped: int = 0  # samples dropped from the buffer (buffer full)
-    rejected: int = 0  # samples not used
-    rejected_reason: str = ""  # why the first of them was not used
 
 
 class _Ring:
@@ -230,88 +119,6 @@ class _Ring:
         self.count = 0
 
 
-def window_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, window_s: float,
-                  noise: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares joint speed (module docstring) at every sample from ``first_new`` on [rad/s], and whether
-    its window was covered (the speed of an uncovered window is 0 but says nothing about rest).
-
-    ``times`` (M,) increasing, ``positions`` (M, n); samples before ``first_new`` are history (at least one
-    window of it, when there is that much). Prefix sums give every window's slope in O(M·n). With ``noise``
-    (σ_j (n,) of each joint's position noise [rad]), a joint's slope counts only above its noise floor
-    ``NOISE_FLOOR_SIGMAS · σ_j / sqrt(Σ (t_k - t̄)²)`` (the slope's own standard deviation times that).
-    """
-    starts = np.searchsorted(times, times[first_new:] - window_s - 1e-9, side="left")
-    if times.size - first_new <= DIRECT_SPEED_SAMPLES:  # a few new samples: one direct fit each is cheaper
-        return _direct_speeds(times, positions, first_new, starts, window_s, noise)
-    t = times - times[-1]
-    q = positions - positions[0]
-    zeros = np.zeros(1)
-    c_t = np.concatenate([zeros, np.cumsum(t)])
-    c_tt = np.concatenate([zeros, np.cumsum(t * t)])
-    c_q = np.vstack([np.zeros((1, q.shape[1])), np.cumsum(q, axis=0)])
-    c_tq = np.vstack([np.zeros((1, q.shape[1])), np.cumsum(t[:, None] * q, axis=0)])
-    ends = np.arange(first_new, times.size) + 1  # exclusive prefix index of each window's end
-    n = (ends - starts).astype(float)
-    s_t = c_t[ends] - c_t[starts]
-    s_tt = c_tt[ends] - c_tt[starts]
-    s_q = c_q[ends] - c_q[starts]
-    s_tq = c_tq[ends] - c_tq[starts]
-    denom = s_tt - s_t * s_t / n
-    covered = (n >= 3) & (times[first_new:] - times[starts] >= 0.9 * window_s) & (denom > 0.0)
-    denom = np.where(covered, denom, 1.0)
-    slopes = np.abs(s_tq - s_t[:, None] * s_q / n[:, None]) / denom[:, None]
-    if noise is not None:
-        slopes = np.where(slopes > NOISE_FLOOR_SIGMAS * noise / np.sqrt(denom)[:, None], slopes, 0.0)
-    return np.where(covered, np.max(slopes, axis=1), 0.0), covered
-
-
-def _direct_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, starts: np.ndarray,
-                   window_s: float, noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`window_speeds` by one least-squares fit per new sample (no prefix sums)."""
-    count = times.size - first_new
-    speeds, covered = np.zeros(count), np.zeros(count, dtype=bool)
-    for k in range(count):
-        end, start = first_new + k + 1, int(starts[k])
-        t = times[start:end]
-        if end - start < 3 or t[-1] - t[0] < 0.9 * window_s:
-            continue
-        dt = t - t.mean()
-        denom = float(dt @ dt)
-        if denom > 0.0:
-            covered[k] = True
-            slopes = np.abs(dt @ positions[start:end]) / denom
-            if noise is not None:
-                slopes = np.where(slopes > NOISE_FLOOR_SIGMAS * noise / np.sqrt(denom), slopes, 0.0)
-            speeds[k] = float(np.max(slopes))
-    return speeds, covered
-
-
-def onset_index(positions: np.ndarray) -> int:
-    """Index of the last rest sample in ``positions`` (M, n): rest at the start, moving at the end.
-
-    The rest is the median of the first third of the samples; its noise σ per joint the scaled MAD of them.
-    The onset is the first sample from which the positions stay farther than ``ONSET_NOISE_SIGMAS`` σ (and
-    ``ONSET_FLOOR_RAD``) from the rest up to the last sample (the trigger); the sample before it is returned.
-    A noise spike during the rest comes back to it, so it is never taken for the onset.
-    """
-    m = positions.shape[0]
-    if m < 2:
-        return 0
-    head = positions[: max(1, m // 3)]
-    rest = np.median(head, axis=0)
-    sigma = 1.4826 * np.median(np.abs(head - rest), axis=0) if head.shape[0] >= 3 else np.zeros_like(rest)
-    departed = np.any(np.abs(positions - rest) > ONSET_NOISE_SIGMAS * sigma + ONSET_FLOOR_RAD, axis=1)
-    run = 0
-    for k in range(m - 1, -1, -1):  # from the trigger back: the sustained departure that reaches the trigger
-        if not departed[k]:
-            break
-        run += 1
-    first_moving = m - run
-    if run == 0 or first_moving == 0:
-        return 0
-    return first_moving - 1
-
-
 class MotionSegmenter:
     """Bounded buffer of stamped joint samples that cuts out motions (see the module docstring).
 
@@ -330,8 +137,7 @@ class MotionSegmenter:
         self.params = params
         self.source = source
         self._ring = _Ring(params.max_buffer_samples, len(self.joint_names))
-        self._base_times: deque[float] = deque(maxlen=params.max_buffer_samples)
-        self._base_poses: deque[np.ndarray] = deque(maxlen=params.max_buffer_samples)
+        self._base = BasePoseBuffer(params.max_buffer_samples)
         self.dropped_samples = 0
         self.last_segment: Segment | None = None
         self._motion_start: int | None = None  # absolute index of the first sample of the current motion
@@ -366,13 +172,7 @@ class MotionSegmenter:
 
     def add_base_pose(self, t_s: float, pose: np.ndarray) -> None:
         """Store the base placement ``[x, y, z, qx, qy, qz, qw]`` stamped ``t_s`` [s] (any order w.r.t. joints)."""
-        pose = np.asarray(pose, dtype=float).reshape(7)
-        if self._base_times and t_s < self._base_times[-1]:  # the base stream restarted: older poses are stale
-            self._base_times.clear()
-            self._base_poses.clear()
-        if np.all(np.isfinite(pose)) and np.isfinite(t_s):
-            self._base_times.append(float(t_s))
-            self._base_poses.append(pose.copy())
+        self._base.add(t_s, pose)
 
     def add(self, t_s: float, positions: np.ndarray) -> AddResult:
         """Append one joint sample (stamp [s], joint positions (n,) in ``joint_names`` order)."""
@@ -497,29 +297,12 @@ class MotionSegmenter:
         """Buffered samples of absolute indices ``begin:end``, as a trajectory."""
         times = self._ring.times(begin, end)
         return JointTrajectory(times, list(self.joint_names), self._ring.rows(begin, end),
-                               self._matching_base_poses(times), self.source)
-
-    def _matching_base_poses(self, times: np.ndarray) -> np.ndarray | None:
-        """Base poses (T, 7) stamped like ``times`` (nearest within the tolerance), or None if one is missing."""
-        if not self._base_times:
-            return None
-        base_times = np.fromiter(self._base_times, dtype=float, count=len(self._base_times))
-        order = np.argsort(base_times, kind="stable")
-        base_times = base_times[order]
-        right = np.clip(np.searchsorted(base_times, times), 1, base_times.size - 1) if base_times.size > 1 else \
-            np.zeros(times.size, dtype=int)
-        left = np.maximum(right - 1, 0)
-        nearest = np.where(np.abs(base_times[left] - times) <= np.abs(base_times[right] - times), left, right)
-        matched = np.abs(base_times[nearest] - times) <= BASE_MATCH_TOLERANCE_S
-        if not np.all(matched):
-            return None
-        poses = np.array(self._base_poses)[order]  # (B, 7)
-        return poses[nearest]
+                               self._base.matching(times), self.source)
 
     def attach_base_poses(self, segment: Segment) -> bool:
         """Give ``segment`` its base poses if the base buffer now covers it; whether it has them."""
         if segment.trajectory.base_poses is None:
-            poses = self._matching_base_poses(segment.trajectory.times_s)
+            poses = self._base.matching(segment.trajectory.times_s)
             if poses is not None:
                 segment.trajectory.base_poses = poses
         return segment.trajectory.base_poses is not None
@@ -527,12 +310,12 @@ class MotionSegmenter:
     @property
     def has_base_poses(self) -> bool:
         """Whether base poses are buffered (the source publishes them)."""
-        return bool(self._base_times)
+        return bool(self._base)
 
     @property
     def newest_base_stamp_s(self) -> float | None:
         """Stamp of the newest buffered base pose [s] (None when there is none)."""
-        return self._base_times[-1] if self._base_times else None
+        return self._base.newest_s
 
     def close(self, reason: str = "stream_stopped") -> AddResult:
         """End the current motion now (the stream stopped, or ``reason``); its segment is returned as by :meth:`add`."""

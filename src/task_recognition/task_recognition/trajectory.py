@@ -143,3 +143,20 @@ def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_fr
             for k in range(trajectory.n_samples):
                 q[k, :7] = pin.SE3ToXYZQUAT(support_base_placement(robot, q[k], support_frame_id, oMsupport))
     return q
+
+
+def decimated(trajectory: JointTrajectory, max_rate_hz: float) -> tuple[JointTrajectory, int]:
+    """Every k-th sample of ``trajectory`` so that its rate is at most ``max_rate_hz`` (0: no limit); (trajectory, k).
+
+    A 1 kHz stream carries five times the samples of the paper's 200 Hz for the same motion; the analysis needs
+    the motion, not the rate (exact samples stay exact), and its cost grows with the samples."""
+    if max_rate_hz <= 0.0 or trajectory.n_samples < 3:
+        return trajectory, 1
+    rate_hz = 1.0 / float(np.median(np.diff(trajectory.times_s)))
+    step = int(np.ceil(rate_hz / max_rate_hz - 1e-9))
+    if step <= 1:
+        return trajectory, 1
+    keep = slice(0, None, step)
+    base = None if trajectory.base_poses is None else trajectory.base_poses[keep]
+    return JointTrajectory(trajectory.times_s[keep], list(trajectory.joint_names), trajectory.positions[keep], base,
+                           trajectory.source), step

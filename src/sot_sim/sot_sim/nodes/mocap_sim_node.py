@@ -36,7 +36,7 @@ from task_recognition.nodes.conversions import pose_array_msg
 from task_recognition.nodes.parameters import ParamSpec, declare_parameters, help_text
 from task_recognition.nodes.qos import STREAM_QOS, stream_qos
 from task_recognition.nodes.runner import SubscriberGate, run_node
-from task_recognition.stream import StampPairs
+from task_recognition.base_poses import StampPairs
 from task_recognition.trajectory import JointTrajectory, to_configurations
 
 from sot_sim.mocap import MOCAP_FRAME, MocapNoise, MocapSimulator, load_mocap_setup

@@ -1,0 +1,114 @@
+"""What a :class:`~task_recognition.stream.StreamSession` is configured with and hands out: its parameters,
+its counters and its events (a motion to analyse, a refused motion, a notice to log)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Sequence
+
+import numpy as np
+
+from .errors import ConfigError
+from .segments import Segment
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class StreamParams:
+    """How the stream is read (validated by :meth:`validate`).
+
+    Attributes:
+        stream_timeout_s: a motion in progress ends after this long without samples: a gap in the stamps, or
+            idle time without messages [s].
+        reorder_window_s: samples are held this long (stamps) to put late ones back in order [s].
+        merge_tolerance_s: messages whose stamps differ by at most this are parts of one sample [s].
+        merge_wait_s: a sample lacking a part is held up to this long (stamps) for it, holding the later ones
+            back (a publisher that lags the others) [s].
+        max_pending: at most this many samples are held at once (the oldest is handed on beyond it).
+    """
+
+    stream_timeout_s: float = 0.5
+    reorder_window_s: float = 0.01
+    merge_tolerance_s: float = 0.0005
+    merge_wait_s: float = 0.3
+    max_pending: int = 10_000
+
+    def validate(self, where: str = "stream") -> None:
+        checks = [
+            ("stream_timeout_s", self.stream_timeout_s > 0.0, "must be > 0 [s]"),
+            ("reorder_window_s", self.reorder_window_s >= 0.0, "must be >= 0 [s]"),
+            ("merge_tolerance_s", self.merge_tolerance_s >= 0.0, "must be >= 0 [s]"),
+            ("merge_wait_s", self.merge_wait_s >= self.reorder_window_s, "must be >= reorder_window_s [s]"),
+            ("max_pending", self.max_pending >= 1, "must be >= 1"),
+        ]
+        for name, ok, rule in checks:
+            value = getattr(self, name)
+            if not ok or not np.isfinite(value):
+                msg = f"{where}: {name}={value!r} {rule}"
+                raise ConfigError(msg)
+        if self.merge_tolerance_s > self.reorder_window_s > 0.0:
+            msg = f"{where}: merge_tolerance_s={self.merge_tolerance_s!r} must be <= reorder_window_s"
+            raise ConfigError(msg)
+
+
+@dataclass
+class StreamStats:
+    """Counters since the session started (all in samples, except ``messages`` and ``restarts``)."""
+
+    messages: int = 0  # joint messages received
+    samples: int = 0  # complete samples handed to the segmenter
+    lost: int = 0  # samples missing from the stamps (gaps)
+    late: int = 0  # samples that came after newer ones beyond the reorder window: dropped
+    incomplete: int = 0  # samples lacking joints of the set: dropped
+    rejected: int = 0  # malformed messages (sizes, duplicated names, non-finite values): dropped
+    duplicates: int = 0  # messages repeating joints of a stamp already held (the first values are kept)
+    restarts: int = 0  # the stream's stamps went back and it went on from there
+    gaps: int = 0  # gaps in the stamps
+    motions: int = 0  # motions handed out for analysis
+    refused: int = 0  # motions refused (too short, start missed, joints missing)
+
+    def as_dict(self) -> dict[str, int]:
+        return {f.name: int(getattr(self, f.name)) for f in fields(self)}
+
+    @property
+    def missing(self) -> int:
+        """Samples the recognizer did not get: lost in gaps or dropped (late, incomplete, rejected)."""
+        return self.lost + self.late + self.incomplete + self.rejected
+
+
+@dataclass
+class Notice:
+    """Something to log (``level`` ``info`` or ``warn``); ``key`` groups repeated notices for throttling."""
+
+    level: str
+    text: str
+    key: str = ""
+
+
+@dataclass
+class MotionReady:
+    """A motion to analyse, with what was lost or repaired during it (one line each)."""
+
+    segment: Segment
+    warnings: list[str] = field(default_factory=list)
+    end_ns: int | None = None  # exact stamp of the motion's last sample [ns]
+
+
+@dataclass
+class MotionRefused:
+    """A motion that must not be analysed, and why (one line)."""
+
+    reason: str
+    start_s: float
+    end_s: float
+    samples: int
+
+
+Event = Notice | MotionReady | MotionRefused
+
+
+def joint_list(names: Sequence[str], shown: int = 3) -> str:
+    """``a, b, c (+2 more)``."""
+    head = ", ".join(names[:shown])
+    return head + (f" (+{len(names) - shown} more)" if len(names) > shown else "")
