@@ -9,8 +9,10 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from sot_sim.mocap import (MocapNoise, MocapSimulator, calibration_recording, load_mocap_setup, mocap_chain,
-                           mocap_chain_full, record_calibration_bag, simulator_from_setup)
+from sot_sim.mocap import MocapSimulator, calibration_recording, simulator_from_setup
+from sot_sim.mocap_bags import record_calibration_bag
+from sot_sim.mocap_chain import mocap_chain, mocap_chain_full
+from sot_sim.mocap_setup import MocapNoise, load_mocap_setup
 from sot_sim.scenarios import load_scenarios, simulate_scenario
 from task_recognition import calibration_cli
 from task_recognition.calibration import MocapCalibration, calibrate, load_calibration

@@ -2,7 +2,7 @@
 
 Each scenario is simulated (:func:`sot_sim.scenarios.simulate_scenario`) and written to ``<out>/motion_<id>/``
 with the topics the live ``sot_sim`` node publishes: ``/joint_states`` (32 actuated joints, position and
-velocity), ``/base_pose`` and ``/ground_truth`` (JSON). Stamps start at the fixed epoch :data:`T0_NS` and the
+velocity), ``/base_pose`` and ``/ground_truth`` (JSON). Stamps start at the fixed epoch :data:`sot_sim.standing.T0_NS` and the
 content is deterministic, so regenerating a bag reproduces it bit for bit.
 
 ``python -m sot_sim.record_all`` regenerates the nine paper motions in the repository's ``bags/paper``
@@ -26,10 +26,7 @@ from task_recognition.progress import progress_bar, set_quiet
 from task_recognition.config import config_file
 
 from .scenarios import ScenarioRun, load_scenarios, simulate_scenario
-from .standing import stand_before
-
-T0_NS = 1_700_000_000 * 1_000_000_000  # [ns] stamp of every motion's first sample
-LEAD_IN_S = 0.5  # [s] standing still before the motion (as sot_sim_node's lead_in_s)
+from .standing import LEAD_IN_S, T0_NS, stand_before
 REPO_BAGS = Path(__file__).resolve().parents[3] / "bags" / "paper"
 
 
@@ -125,7 +122,7 @@ def parser(prog: str, default_out: Path) -> argparse.ArgumentParser:
     p.add_argument("--scenarios-file", type=Path, default=None,
                    help="scenario file (default: share/sot_sim/config/scenarios.yaml or the repository's config/)")
     p.add_argument("--mocap", action="store_true",
-                   help="write the motions seen through simulated mocap instead (sot_sim.mocap.record_paper_mocap): "
+                   help="write the motions seen through simulated mocap instead (sot_sim.mocap_bags.record_paper_mocap): "
                    "<out>/calibration (static half-sitting) and <out>/motion_<id> with /mocap/bodies, the IK output on "
                    "/joint_states + /base_pose and the ground truth (/ground_truth, /ground_truth/joint_states, "
                    "/ground_truth/base_pose)")
@@ -140,7 +137,7 @@ def main(argv: list[str] | None = None, prog: str = "record_all", default_out: P
     args = parser(prog, default_out).parse_args(sys.argv[1:] if argv is None else argv)
     set_quiet(args.quiet)
     if args.mocap:
-        from .mocap import REPO_MOCAP_BAGS, main as mocap_main
+        from .mocap_bags import REPO_MOCAP_BAGS, main as mocap_main
 
         out = args.out if args.out is not None else REPO_MOCAP_BAGS
         return mocap_main([*args.scenarios, "--out", str(out), "--seed", str(args.seed)])

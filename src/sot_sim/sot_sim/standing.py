@@ -11,6 +11,9 @@ import numpy as np
 
 from task_recognition.trajectory import JointTrajectory
 
+T0_NS = 1_700_000_000 * 1_000_000_000  # [ns] stamp of every recorded motion's first sample
+LEAD_IN_S = 0.5  # [s] standing still before the motion (as sot_sim_node's lead_in_s)
+
 
 def hold_first(times_s: np.ndarray, seconds: float, *series: np.ndarray) -> tuple[np.ndarray, ...]:
     """``times_s`` (T,) extended ``seconds`` back at its own period, and each of ``series`` (T, ...) with its

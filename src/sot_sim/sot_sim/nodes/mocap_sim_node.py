@@ -29,6 +29,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from task_recognition.base_poses import StampPairs
 from task_recognition.config import resolve_config_path
 from task_recognition.errors import TaskRecognitionError
 from task_recognition.messages import pose_to_xyzquat, stamp_to_ns
@@ -36,10 +37,10 @@ from task_recognition.nodes.conversions import pose_array_msg
 from task_recognition.nodes.parameters import ParamSpec, declare_parameters, help_text
 from task_recognition.nodes.qos import STREAM_QOS, stream_qos
 from task_recognition.nodes.runner import SubscriberGate, run_node
-from task_recognition.base_poses import StampPairs
 from task_recognition.trajectory import JointTrajectory, to_configurations
 
-from sot_sim.mocap import MOCAP_FRAME, MocapNoise, MocapSimulator, load_mocap_setup
+from sot_sim.mocap import MocapSimulator
+from sot_sim.mocap_setup import MOCAP_FRAME, MocapNoise, load_mocap_setup
 from sot_sim.scenarios import load_scenarios, simulate_scenario
 from sot_sim.standing import hold_first
 

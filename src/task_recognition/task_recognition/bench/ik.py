@@ -116,7 +116,8 @@ def solve_with_pink(robot: RobotModel, ik: MocapIK, targets_per_frame: list, q_s
 
 def run_bench(scenario_ids: list[str], duration_s: float, seed: int, with_pink: bool = True) -> IKBenchResult:
     """Run the benchmark on the paper scenarios ``scenario_ids`` (first ``duration_s`` seconds of each)."""
-    from sot_sim.mocap import MocapNoise, load_mocap_setup, mocap_chain_full
+    from sot_sim.mocap_chain import mocap_chain_full
+    from sot_sim.mocap_setup import MocapNoise, load_mocap_setup
     from sot_sim.scenarios import load_scenarios, simulate_scenario
 
     from ..config import config_file

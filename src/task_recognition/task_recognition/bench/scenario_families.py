@@ -137,7 +137,8 @@ class MocapMotions:
         return specs
 
     def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion:
-        from sot_sim.mocap import MocapNoise, mocap_chain
+        from sot_sim.mocap_chain import mocap_chain
+        from sot_sim.mocap_setup import MocapNoise
 
         run, motion = self.sources[spec.params["source"]].simulate(spec, pool)
         position_std_m, orientation_std_deg = spec.params["level"]
