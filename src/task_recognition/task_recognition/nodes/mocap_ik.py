@@ -3,7 +3,7 @@
 Subscribes ``mocap/bodies`` (``geometry_msgs/PoseArray``, the tracked bodies in the order of ``bodies``, NaN
 poses for occluded bodies), applies the calibration of eq. (12) (``calibration``, as written by
 ``task-recognition calibrate``), solves eq. (10)–(11) per frame warm-started from the previous one
-(:class:`task_recognition.mocap_ik.MocapIK`) and publishes ``joint_states`` (actuated joints, position and
+(:class:`task_recognition.mocap_tracking.MocapTracker`, as ``solve_recording`` does offline) and publishes ``joint_states`` (actuated joints, position and
 velocity by finite difference, stamped like the mocap frame) and ``base_pose`` (``PoseStamped`` in ``world``).
 A frame that cannot be solved is logged (throttled) and not published.
 """
@@ -23,6 +23,7 @@ from ..config import resolve_config_path
 from ..errors import ConfigError
 from ..messages import stamp_to_ns
 from ..mocap_ik import IKOptions, MocapIK, check_bodies, load_tracked_bodies
+from ..mocap_tracking import MocapTracker
 from ..robot import load_robot
 from .conversions import joint_state_msg, pose_array_poses, pose_stamped_msg
 from .parameters import ParamSpec, declare_parameters, help_text
@@ -76,9 +77,9 @@ class MocapIKNode(Node):
         options = IKOptions(**{key: p[key] for key in OPTION_KEYS})
         options.validate(f"{NODE_NAME} parameters")
         self.ik = MocapIK(self.robot, bodies, options)
+        self.tracker = MocapTracker(self.ik, self.calibration)
         self.joint_index = self.robot.joint_q_indices(self.robot.actuated_joints)
-        self.q_prev: np.ndarray | None = None
-        self.t_prev: float | None = None
+        self.t_prev: float | None = None  # stamp of the last solved frame [s]
         self.solved = 0
         self.failed = 0
         self.joint_pub = self.create_publisher(JointState, "joint_states", STREAM_QOS)
@@ -91,10 +92,8 @@ class MocapIKNode(Node):
             self.get_logger().warn(f"mocap frame with {len(msg.poses)} poses for {len(self.ik.bodies)} tracked "
                                    "bodies: ignored", throttle_duration_sec=self.params["failure_log_period_s"])
             return
-        poses = pose_array_poses(msg)
-        targets = self.calibration.apply(self.ik.bodies, poses)
-        q_warm = self.q_prev if self.q_prev is not None else self.ik.cold_start(targets)
-        frame = self.ik.solve(targets, q_warm)
+        q_prev = self.tracker.last_q
+        frame = self.tracker.track(pose_array_poses(msg))
         t_s = stamp_to_ns(msg.header.stamp) * 1e-9
         if not frame.ok:
             self.failed += 1
@@ -102,9 +101,9 @@ class MocapIKNode(Node):
                                    f"{self.failed} so far", throttle_duration_sec=self.params["failure_log_period_s"])
             return
         velocity = np.zeros(self.robot.nv)
-        if self.q_prev is not None and self.t_prev is not None and t_s > self.t_prev:
-            velocity = pin.difference(self.robot.model, self.q_prev, frame.q) / (t_s - self.t_prev)
-        self.q_prev, self.t_prev = frame.q, t_s
+        if q_prev is not None and self.t_prev is not None and t_s > self.t_prev:
+            velocity = pin.difference(self.robot.model, q_prev, frame.q) / (t_s - self.t_prev)
+        self.t_prev = t_s
         self.solved += 1
         root_nv = self.robot.nv - len(self.robot.actuated_joints)
         self.joint_pub.publish(joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
