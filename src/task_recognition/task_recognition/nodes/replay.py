@@ -29,6 +29,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
 from ..bag import open_bag
 from ..errors import BagError, ConfigError
 from .parameters import ParamSpec, declare_parameters, help_text
@@ -123,190 +128,191 @@ class PlayedTopic:
     publisher: Any = None
 
 
-def _make_node_class():
-    from rclpy.duration import Duration
-    from rclpy.node import Node
+class ReplayNode(Node):
+    """Publishes the messages of one bag (see the module docstring)."""
 
-    class ReplayNode(Node):
-        """Publishes the messages of one bag (see the module docstring)."""
+    def __init__(self, args: list[str]) -> None:
+        super().__init__(NODE_NAME)
+        self.done = False
+        self.exit_code = 0
+        self.values = values = self._options(args)
+        remaps = parse_remaps(values["remap"])
+        with open_bag(self.bag_path) as reader:  # validate the bag and list its topics now (one-line errors)
+            infos = reader.topics()
+            self.bag_start_ns, self.bag_end_ns = reader.time_range_ns()
+        available = {info.name: info for info in infos}
+        if sum(info.count for info in infos) == 0:
+            msg = f"bag {self.bag_path}: holds no message (topics: {', '.join(sorted(available)) or 'none'})"
+            raise BagError(msg)
+        duration_s = (self.bag_end_ns - self.bag_start_ns) * 1e-9
+        if values["start_offset_s"] > duration_s:
+            msg = (f"replay: --start-offset {values['start_offset_s']:g} s is past the end of bag {self.bag_path} "
+                   f"({duration_s:.3f} s long)")
+            raise ConfigError(msg)
+        selected = [_absolute(t) for t in values["topics"]] or sorted(available)
+        missing = [t for t in selected if t not in available]
+        if missing:
+            msg = f"bag {self.bag_path}: no topic {', '.join(missing)} (topics: {', '.join(sorted(available))})"
+            raise BagError(msg)
+        self.played = self._create_played(selected, available, remaps)
+        self.wait_for = self._waited_topics([_absolute(t) for t in values["wait_for"]])
+        self.expected = {p.bag_topic: available[p.bag_topic].count for p in self.played.values()}
+        waiting = f", waiting for node {values['wait_node']!r} on " if values["wait_node"] else ", waiting for "
+        self.get_logger().info(
+            f"bag {self.bag_path}: {duration_s:.2f} s, playing "
+            + ", ".join(f"{p.bag_topic}" + (f" as {p.publisher.topic_name}" if p.publisher.topic_name != p.bag_topic
+                                            else "") for p in self.played.values())
+            + f" at rate {values['rate']:g}" + waiting + ", ".join(p.publisher.topic_name for p in self.wait_for))
+        self._wait_started = time.monotonic()
+        self._ready_since: float | None = None
+        self._timer = self.create_timer(0.05, self._tick)
 
-        def __init__(self, args: list[str]) -> None:
-            super().__init__(NODE_NAME)
-            self.done = False
-            self.exit_code = 0
-            values = declare_parameters(self, SPECS, config_name=NODE_NAME)
-            options = make_parser().parse_args(args)
-            for key in ("rate", "start_offset_s", "loop", "topics", "remap", "wait_for", "wait_subscribers",
-                        "wait_node", "wait_timeout_s"):
-                if getattr(options, key, None) is not None:
-                    values[key] = getattr(options, key)
-            for spec in SPECS:
-                reason = spec.check(values[spec.name])
-                if reason:
-                    raise ConfigError(f"replay: {reason}")
-            self.values = values
-            self.bag_path = Path(options.bag)
-            remaps = parse_remaps(values["remap"])
+    def _options(self, args: list[str]) -> dict[str, Any]:
+        """The parameters, overridden by the command-line options, checked; sets :attr:`bag_path`."""
+        values = declare_parameters(self, SPECS, config_name=NODE_NAME)
+        options = make_parser().parse_args(args)
+        for key in ("rate", "start_offset_s", "loop", "topics", "remap", "wait_for", "wait_subscribers",
+                    "wait_node", "wait_timeout_s"):
+            if getattr(options, key, None) is not None:
+                values[key] = getattr(options, key)
+        for spec in SPECS:
+            reason = spec.check(values[spec.name])
+            if reason:
+                raise ConfigError(f"replay: {reason}")
+        self.bag_path = Path(options.bag)
+        return values
 
-            with open_bag(self.bag_path) as reader:  # validate the bag and list its topics now (one-line errors)
-                infos = reader.topics()
-                self.bag_start_ns, self.bag_end_ns = reader.time_range_ns()
-            available = {info.name: info for info in infos}
-            if sum(info.count for info in infos) == 0:
-                msg = f"bag {self.bag_path}: holds no message (topics: {', '.join(sorted(available)) or 'none'})"
-                raise BagError(msg)
-            duration_s = (self.bag_end_ns - self.bag_start_ns) * 1e-9
-            if values["start_offset_s"] > duration_s:
-                msg = (f"replay: --start-offset {values['start_offset_s']:g} s is past the end of bag {self.bag_path} "
-                       f"({duration_s:.3f} s long)")
-                raise ConfigError(msg)
-            selected = [_absolute(t) for t in values["topics"]] or sorted(available)
-            missing = [t for t in selected if t not in available]
-            if missing:
-                msg = f"bag {self.bag_path}: no topic {', '.join(missing)} (topics: {', '.join(sorted(available))})"
-                raise BagError(msg)
-            self.played: dict[str, PlayedTopic] = {}
-            for bag_topic in selected:
-                info = available[bag_topic]
-                cls = message_class(info.msgtype)
-                if cls is None:
-                    self.get_logger().warn(f"{bag_topic}: message type {info.msgtype} is not installed: not played")
-                    continue
-                topic = remaps.get(bag_topic, bag_topic)
-                latched = bag_topic.rstrip("/").split("/")[-1] == "ground_truth"
-                played = PlayedTopic(bag_topic, topic, info.msgtype, latched)
-                played.publisher = self.create_publisher(cls, topic, LATCHED_QOS if latched else STREAM_QOS)
-                self.played[bag_topic] = played
-            if not self.played:
-                msg = f"bag {self.bag_path}: nothing to play"
-                raise BagError(msg)
-            wait_for = [_absolute(t) for t in values["wait_for"]]
-            by_name = {p.publisher.topic_name: p for p in self.played.values()}
-            unknown = [t for t in wait_for if t not in by_name]
-            if unknown:
-                msg = f"replay: --wait-for {', '.join(unknown)} is not a played topic ({', '.join(sorted(by_name))})"
-                raise ConfigError(msg)
-            streams = [p for p in self.played.values() if not p.latched and "ground_truth" not in p.bag_topic.split("/")]
-            self.wait_for = [by_name[t] for t in wait_for] or \
-                [p for p in streams if p.msgtype == JOINT_STATE_TYPE] or streams or list(self.played.values())
-            self.expected = {p.bag_topic: available[p.bag_topic].count for p in self.played.values()}
-            waiting = f", waiting for node {values['wait_node']!r} on " if values["wait_node"] else ", waiting for "
-            self.get_logger().info(
-                f"bag {self.bag_path}: {duration_s:.2f} s, playing "
-                + ", ".join(f"{p.bag_topic}" + (f" as {p.publisher.topic_name}" if p.publisher.topic_name != p.bag_topic
-                                                else "") for p in self.played.values())
-                + f" at rate {values['rate']:g}" + waiting + ", ".join(p.publisher.topic_name for p in self.wait_for))
-            self._wait_started = time.monotonic()
-            self._ready_since: float | None = None
-            self._timer = self.create_timer(0.05, self._tick)
-            self._duration = Duration
+    def _create_played(self, selected: list[str], available: dict[str, Any],
+                    remaps: dict[str, str]) -> dict[str, PlayedTopic]:
+        """A publisher per selected bag topic whose type is installed (ground truth latched)."""
+        played_topics: dict[str, PlayedTopic] = {}
+        for bag_topic in selected:
+            info = available[bag_topic]
+            cls = message_class(info.msgtype)
+            if cls is None:
+                self.get_logger().warn(f"{bag_topic}: message type {info.msgtype} is not installed: not played")
+                continue
+            topic = remaps.get(bag_topic, bag_topic)
+            latched = bag_topic.rstrip("/").split("/")[-1] == "ground_truth"
+            played = PlayedTopic(bag_topic, topic, info.msgtype, latched)
+            played.publisher = self.create_publisher(cls, topic, LATCHED_QOS if latched else STREAM_QOS)
+            played_topics[bag_topic] = played
+        if not played_topics:
+            msg = f"bag {self.bag_path}: nothing to play"
+            raise BagError(msg)
+        return played_topics
 
-        def _subscribers_ready(self) -> bool:
-            """The waited-for topics have their subscribers, and every subscription the graph knows of on any
-            played topic is matched (a node subscribing joint_states and base_pose gets both from the start)."""
-            wanted = self.values["wait_subscribers"]
-            if wanted == 0:
-                return True
-            lacking = [p.publisher.topic_name for p in self.wait_for
-                       if min(p.publisher.get_subscription_count(), self._compatible_subscriptions(p, self.values["wait_node"])) < wanted]
-            if not lacking:
-                unmatched = [p.publisher.topic_name for p in self.played.values()
-                             if not p.latched and p.publisher.get_subscription_count() < self._compatible_subscriptions(p)]
-                if not unmatched:
-                    if self._ready_since is None:
-                        self._ready_since = time.monotonic()
-                    return time.monotonic() - self._ready_since >= READY_GRACE_S
-                self._ready_since = None
-                lacking = unmatched
-            timeout = self.values["wait_timeout_s"]
-            if timeout > 0.0 and time.monotonic() - self._wait_started >= timeout:
-                self.get_logger().warn(f"fewer than {wanted} subscriber(s) on {', '.join(lacking)} after "
-                                       f"{timeout:g} s: playing anyway")
-                return True
-            return False
+    def _waited_topics(self, wait_for: list[str]) -> list[PlayedTopic]:
+        """The played topics whose subscribers playing waits for: ``--wait-for``, else the JointState streams,
+        else every stream, else everything."""
+        by_name = {p.publisher.topic_name: p for p in self.played.values()}
+        unknown = [t for t in wait_for if t not in by_name]
+        if unknown:
+            msg = f"replay: --wait-for {', '.join(unknown)} is not a played topic ({', '.join(sorted(by_name))})"
+            raise ConfigError(msg)
+        streams = [p for p in self.played.values() if not p.latched and "ground_truth" not in p.bag_topic.split("/")]
+        return [by_name[t] for t in wait_for] or \
+            [p for p in streams if p.msgtype == JOINT_STATE_TYPE] or streams or list(self.played.values())
 
-        def _compatible_subscriptions(self, played: PlayedTopic, node_name: str = "") -> int:
-            """Subscriptions to ``played``'s topic known to the graph that can match its publisher (of the node
-            named ``node_name`` only, if given). Reliability and durability decide (``qos_check_compatible`` takes
-            the infinite deadline and lease that the graph reports for defaults as finite ones)."""
-            from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    def _subscribers_ready(self) -> bool:
+        """The waited-for topics have their subscribers, and every subscription the graph knows of on any
+        played topic is matched (a node subscribing joint_states and base_pose gets both from the start)."""
+        wanted = self.values["wait_subscribers"]
+        if wanted == 0:
+            return True
+        lacking = [p.publisher.topic_name for p in self.wait_for
+                   if min(p.publisher.get_subscription_count(), self._compatible_subscriptions(p, self.values["wait_node"])) < wanted]
+        if not lacking:
+            unmatched = [p.publisher.topic_name for p in self.played.values()
+                         if not p.latched and p.publisher.get_subscription_count() < self._compatible_subscriptions(p)]
+            if not unmatched:
+                if self._ready_since is None:
+                    self._ready_since = time.monotonic()
+                return time.monotonic() - self._ready_since >= READY_GRACE_S
+            self._ready_since = None
+            lacking = unmatched
+        timeout = self.values["wait_timeout_s"]
+        if timeout > 0.0 and time.monotonic() - self._wait_started >= timeout:
+            self.get_logger().warn(f"fewer than {wanted} subscriber(s) on {', '.join(lacking)} after "
+                                   f"{timeout:g} s: playing anyway")
+            return True
+        return False
 
-            qos = LATCHED_QOS if played.latched else STREAM_QOS
-            count = 0
-            for info in self.get_subscriptions_info_by_topic(played.publisher.topic_name):
-                if node_name and info.node_name != node_name:
-                    continue
-                sub = info.qos_profile
-                if qos.reliability == ReliabilityPolicy.BEST_EFFORT and sub.reliability == ReliabilityPolicy.RELIABLE:
-                    continue
-                if qos.durability == DurabilityPolicy.VOLATILE and sub.durability == DurabilityPolicy.TRANSIENT_LOCAL:
-                    continue
-                count += 1
-            return count
+    def _compatible_subscriptions(self, played: PlayedTopic, node_name: str = "") -> int:
+        """Subscriptions to ``played``'s topic known to the graph that can match its publisher (of the node
+        named ``node_name`` only, if given). Reliability and durability decide (``qos_check_compatible`` takes
+        the infinite deadline and lease that the graph reports for defaults as finite ones)."""
+        qos = LATCHED_QOS if played.latched else STREAM_QOS
+        count = 0
+        for info in self.get_subscriptions_info_by_topic(played.publisher.topic_name):
+            if node_name and info.node_name != node_name:
+                continue
+            sub = info.qos_profile
+            if qos.reliability == ReliabilityPolicy.BEST_EFFORT and sub.reliability == ReliabilityPolicy.RELIABLE:
+                continue
+            if qos.durability == DurabilityPolicy.VOLATILE and sub.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+                continue
+            count += 1
+        return count
 
-        def _tick(self) -> None:
-            if not self._subscribers_ready():
-                return
-            self._timer.cancel()
-            import rclpy
+    def _tick(self) -> None:
+        if not self._subscribers_ready():
+            return
+        self._timer.cancel()
+        passes = 0
+        while rclpy.ok():
+            count, elapsed, lost = self._play_once()
+            passes += 1
+            self.get_logger().info(f"played {count} messages in {elapsed:.2f} s" +
+                                   (f" (pass {passes})" if self.values["loop"] else ""))
+            if lost:
+                self.get_logger().error(f"bag {self.bag_path} is damaged: {lost}")
+                self.exit_code = 2
+                break
+            if not self.values["loop"] or count == 0:
+                break
+        for played in self.played.values():
+            played.publisher.wait_for_all_acked(Duration(seconds=5.0))
+        self.done = True
 
-            passes = 0
-            while rclpy.ok():
-                count, elapsed, lost = self._play_once()
-                passes += 1
-                self.get_logger().info(f"played {count} messages in {elapsed:.2f} s" +
-                                       (f" (pass {passes})" if self.values["loop"] else ""))
-                if lost:
-                    self.get_logger().error(f"bag {self.bag_path} is damaged: {lost}")
-                    self.exit_code = 2
-                    break
-                if not self.values["loop"] or count == 0:
-                    break
-            for played in self.played.values():
-                played.publisher.wait_for_all_acked(self._duration(seconds=5.0))
-            self.done = True
+    def _play_once(self) -> tuple[int, float, str]:
+        """Publish the bag once, paced by its record times / rate; (messages published, wall time [s], what
+        could not be read: '' when every message the metadata counts was read)."""
+        rate = self.values["rate"]
+        offset_ns = self.bag_start_ns + int(round(self.values["start_offset_s"] * 1e9))
+        pending_latched: dict[str, bytes] = {}  # last pre-offset message of each latched topic
+        t_first = None
+        wall_first = time.monotonic()
+        count = 0
+        read = dict.fromkeys(self.played, 0)
+        damage = ""
+        try:
+            with open_bag(self.bag_path) as reader:
+                for bag_topic, _, t_ns, raw in reader.raw_messages(list(self.played)):
+                    if not rclpy.ok():
+                        return count, time.monotonic() - wall_first, ""
+                    read[bag_topic] += 1
+                    played = self.played[bag_topic]
+                    if t_ns < offset_ns:
+                        if played.latched:
+                            pending_latched[bag_topic] = raw
+                        continue
+                    if t_first is None:
+                        t_first, wall_first = t_ns, time.monotonic()
+                        for topic, data in pending_latched.items():
+                            self.played[topic].publisher.publish(data)
+                            count += 1
+                    delay = wall_first + (t_ns - t_first) * 1e-9 / rate - time.monotonic()
+                    if delay > 0.0:
+                        time.sleep(delay)
+                    played.publisher.publish(raw)
+                    count += 1
+        except BagError as err:
+            damage = f"reading stopped ({err})"
+        short = [f"{topic}: {read[topic]} of {n} messages" for topic, n in self.expected.items() if read[topic] < n]
+        lost = "; ".join([damage] * bool(damage) + [", ".join(short) + " played (metadata.yaml counts)"] * bool(short))
+        return count, time.monotonic() - wall_first, lost
 
-        def _play_once(self) -> tuple[int, float, str]:
-            """Publish the bag once, paced by its record times / rate; (messages published, wall time [s], what
-            could not be read: '' when every message the metadata counts was read)."""
-            import rclpy
-
-            rate = self.values["rate"]
-            offset_ns = self.bag_start_ns + int(round(self.values["start_offset_s"] * 1e9))
-            pending_latched: dict[str, bytes] = {}  # last pre-offset message of each latched topic
-            t_first = None
-            wall_first = time.monotonic()
-            count = 0
-            read = dict.fromkeys(self.played, 0)
-            damage = ""
-            try:
-                with open_bag(self.bag_path) as reader:
-                    for bag_topic, _, t_ns, raw in reader.raw_messages(list(self.played)):
-                        if not rclpy.ok():
-                            return count, time.monotonic() - wall_first, ""
-                        read[bag_topic] += 1
-                        played = self.played[bag_topic]
-                        if t_ns < offset_ns:
-                            if played.latched:
-                                pending_latched[bag_topic] = raw
-                            continue
-                        if t_first is None:
-                            t_first, wall_first = t_ns, time.monotonic()
-                            for topic, data in pending_latched.items():
-                                self.played[topic].publisher.publish(data)
-                                count += 1
-                        delay = wall_first + (t_ns - t_first) * 1e-9 / rate - time.monotonic()
-                        if delay > 0.0:
-                            time.sleep(delay)
-                        played.publisher.publish(raw)
-                        count += 1
-            except BagError as err:
-                damage = f"reading stopped ({err})"
-            short = [f"{topic}: {read[topic]} of {n} messages" for topic, n in self.expected.items() if read[topic] < n]
-            lost = "; ".join([damage] * bool(damage) + [", ".join(short) + " played (metadata.yaml counts)"] * bool(short))
-            return count, time.monotonic() - wall_first, lost
-
-    return ReplayNode
 
 
 def help_message() -> str:
@@ -319,7 +325,7 @@ def help_message() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``ros2 run task_recognition replay BAG [options] [--ros-args ...]``."""
-    return run_node(NODE_NAME, lambda args: _make_node_class()(args), argv, help_message=help_message())
+    return run_node(NODE_NAME, ReplayNode, argv, help_message=help_message())
 
 
 if __name__ == "__main__":
