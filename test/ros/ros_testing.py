@@ -9,6 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from task_recognition.messages import stamp_to_ns
 from task_recognition.processes import NodeProcess, node_command
 
 
@@ -71,6 +72,15 @@ class Listener:
 
     def spin_for(self, duration_s: float) -> None:
         self.spin_until(lambda: False, duration_s)
+
+    def spin_until_exit(self, process: NodeProcess, timeout_s: float) -> int | None:
+        """Spin (collecting messages) until ``process`` exits; its exit code (None: still running at timeout)."""
+        self.spin_until(lambda: not process.running(), timeout_s)
+        return process.poll()
+
+    def stamps_ns(self, topic: str) -> list[int]:
+        """Header stamps of the messages received on ``topic`` [ns], in arrival order."""
+        return [stamp_to_ns(msg.header.stamp) for msg in self.messages.get(topic, [])]
 
     def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 20.0) -> Any:
         """Call a service once it is available; the response (None on timeout)."""

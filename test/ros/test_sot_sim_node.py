@@ -9,82 +9,59 @@ import sys
 from pathlib import Path
 
 import pytest
+from geometry_msgs.msg import PoseStamped
+from ros_testing import Listener, listener, nodes, start_node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from task_recognition.nodes.qos import LATCHED_QOS, STREAM_QOS
 
 DURATION_S = 0.5
 RATE_HZ = 200.0
 SAMPLES = int(round(DURATION_S * RATE_HZ)) + 1
 
-# Runs in its own process: subscribes to joint_states/base_pose first, and to ground_truth only once the whole
-# motion has arrived (a late joiner), then prints a JSON summary on stdout.
-LISTENER = r'''
-import json, sys, time
-import rclpy
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
-from sensor_msgs.msg import JointState
-from geometry_msgs.msg import PoseStamped
-from std_msgs.msg import String
+SOT_SIM = "sot_sim.nodes.sot_sim_node"
 
-expected, timeout = int(sys.argv[1]), float(sys.argv[2])
-rclpy.init()
-node = rclpy.create_node("sot_sim_test_listener")
-stream = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-stamps, names, bases, truth = [], set(), [], []
-def on_joints(msg):
-    stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-    names.add((tuple(msg.name), len(msg.position), len(msg.velocity)))
-node.create_subscription(JointState, "joint_states", on_joints, stream)
-node.create_subscription(PoseStamped, "base_pose", lambda m: bases.append(m.header.frame_id), stream)
-print("READY", flush=True)
-deadline = time.monotonic() + timeout
-while time.monotonic() < deadline and (len(stamps) < expected or len(bases) < expected):
-    rclpy.spin_once(node, timeout_sec=0.05)
-joined_late_after = len(stamps)
-node.create_subscription(String, "ground_truth", lambda m: truth.append(m.data), latched)
-while time.monotonic() < deadline and not truth:
-    rclpy.spin_once(node, timeout_sec=0.05)
-end = time.monotonic() + 0.3  # anything extra (duplicates) would show up here
-while time.monotonic() < end:
-    rclpy.spin_once(node, timeout_sec=0.05)
-print(json.dumps({"stamps": stamps, "names": [list(n[0]) for n in names], "sizes": [n[1:] for n in names],
-                  "bases": len(bases), "frames": sorted(set(bases)), "truth": truth,
-                  "joined_late_after": joined_late_after}), flush=True)
-node.destroy_node()
-rclpy.try_shutdown()
-'''
+
+def listen_to_a_motion(ros_env: dict, log: Path, ros_args: list[str]) -> tuple[int | None, Listener, int]:
+    """Run the sot_sim node with ``ros_args`` while a listener in this process takes joint_states and base_pose,
+    and subscribes to the latched ground_truth only once the whole motion has arrived (a late joiner); (exit
+    code, listener, samples received when it joined). The listener is closed on return (its messages stay)."""
+    with listener(ros_env) as ros:
+        ros.subscribe(JointState, "/joint_states", STREAM_QOS)
+        ros.subscribe(PoseStamped, "/base_pose", STREAM_QOS)
+        with nodes(start_node(SOT_SIM, ros_env, log, ros_args=ros_args)) as (node,):
+            ros.spin_until(lambda: len(ros.messages["/joint_states"]) >= SAMPLES
+                           and len(ros.messages["/base_pose"]) >= SAMPLES, 25.0)
+            joined_late_after = len(ros.messages["/joint_states"])
+            ros.subscribe(String, "/ground_truth", LATCHED_QOS)
+            ros.spin_until(lambda: bool(ros.messages["/ground_truth"]), 25.0)
+            ros.spin_for(0.3)  # anything extra (duplicates) would show up here
+            code = ros.spin_until_exit(node, 30.0)
+    return code, ros, joined_late_after
 
 
 @pytest.mark.parametrize("real_time", [False, True])
 def test_every_sample_and_the_late_latched_ground_truth_arrive(tmp_path: Path, ros_env: dict, real_time: bool) -> None:
-    """A subscriber process gets all samples of the motion (strictly increasing stamps, 32 joints with position
-    and velocity, a base pose per sample), and the ground truth although it subscribes after the motion."""
-    script = tmp_path / "listener.py"
-    script.write_text(LISTENER)
-    listener = subprocess.Popen([sys.executable, str(script), str(SAMPLES), "25"], env=ros_env,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert listener.stdout.readline().strip() == "READY"
-        node = subprocess.run(
-            [sys.executable, "-m", "sot_sim.nodes.sot_sim_node", "--ros-args",
-             "-p", "scenario:=2a", "-p", f"duration_s:={DURATION_S}", "-p", f"rate_hz:={RATE_HZ}",
-             "-p", f"real_time:={'true' if real_time else 'false'}", "-p", "linger_s:=2.0",
-             "-p", "subscriber_timeout_s:=20.0", "-p", "lead_in_s:=0.0"],
-            env=ros_env, capture_output=True, text=True, timeout=60)
-        out, err = listener.communicate(timeout=30)
-    finally:
-        listener.kill()
-    assert node.returncode == 0, node.stderr
-    summary = json.loads(out.strip().splitlines()[-1])
-    stamps = summary["stamps"]
-    assert len(stamps) == SAMPLES, f"{len(stamps)} of {SAMPLES} samples; node log: {node.stderr[-500:]}"
+    """A subscriber in another process gets all samples of the motion (strictly increasing stamps, 32 joints with
+    position and velocity, a base pose per sample), and the ground truth although it subscribes after the motion."""
+    log = tmp_path / "sot_sim.log"
+    code, ros, joined_late_after = listen_to_a_motion(ros_env, log, [
+        "-p", "scenario:=2a", "-p", f"duration_s:={DURATION_S}", "-p", f"rate_hz:={RATE_HZ}",
+        "-p", f"real_time:={'true' if real_time else 'false'}", "-p", "linger_s:=2.0",
+        "-p", "subscriber_timeout_s:=20.0", "-p", "lead_in_s:=0.0"])
+    assert code == 0, log.read_text()[-800:]
+    stamps = ros.stamps_ns("/joint_states")
+    assert len(stamps) == SAMPLES, f"{len(stamps)} of {SAMPLES} samples; node log: {log.read_text()[-500:]}"
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     assert abs((stamps[-1] - stamps[0]) * 1e-9 - DURATION_S) < 1e-6  # stamps are simulation times
-    assert len(summary["names"]) == 1 and len(summary["names"][0]) == 32
-    assert summary["sizes"] == [[32, 32]]
-    assert summary["bases"] == SAMPLES and summary["frames"] == ["world"]
-    assert summary["joined_late_after"] == SAMPLES and len(summary["truth"]) == 1
-    truth = json.loads(summary["truth"][0])
+    layouts = {(tuple(m.name), len(m.position), len(m.velocity)) for m in ros.messages["/joint_states"]}
+    assert len(layouts) == 1 and len(next(iter(layouts))[0]) == 32
+    assert [layout[1:] for layout in layouts] == [(32, 32)]
+    assert len(ros.messages["/base_pose"]) == SAMPLES
+    assert {m.header.frame_id for m in ros.messages["/base_pose"]} == {"world"}
+    assert joined_late_after == SAMPLES and len(ros.messages["/ground_truth"]) == 1
+    truth = json.loads(ros.messages["/ground_truth"][0].data)
     assert truth["scenario"] == "2a"
     assert [t["name"] for t in truth["tasks"]] == ["right_grab", "com", "two_feet"]
 
