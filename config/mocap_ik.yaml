@@ -1,5 +1,6 @@
-# Parameters of `ros2 run task_recognition mocap_ik` (task_recognition/nodes/mocap_ik.py) and defaults of the
-# per-frame IK of eq. (10)-(11) (task_recognition/mocap_ik.py: IKOptions), also used by `task-recognition bench ik`.
+# Parameters of `ros2 run task_recognition mocap_ik` (task_recognition/nodes/mocap_ik.py) and the one home of the
+# defaults of the per-frame IK of eq. (10)-(11) (task_recognition/mocap_ik.py: IKOptions.defaults(), which has none
+# of its own), also used by `task-recognition bench ik`.
 /mocap_ik:
   ros__parameters:
     mocap_config: ""                # tracked bodies (config/mocap.yaml); "" = the installed/shared one

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -147,8 +148,8 @@ def test_lm_and_scipy_least_squares_reach_the_same_solution(robot, setup, run_2b
     """The bounded LM and scipy's trust-region reflective solve the same problem to the same minimum."""
     q_true = run_2b.result.configurations[-1]
     targets = exact_targets(robot, setup, q_true)
-    lm = MocapIK(robot, setup.bodies, IKOptions(solver="lm")).solve(targets, robot.q_reference)
-    trf = MocapIK(robot, setup.bodies, IKOptions(solver="scipy_trf")).solve(targets, robot.q_reference)
+    lm = MocapIK(robot, setup.bodies, replace(IKOptions.defaults(), solver="lm")).solve(targets, robot.q_reference)
+    trf = MocapIK(robot, setup.bodies, replace(IKOptions.defaults(), solver="scipy_trf")).solve(targets, robot.q_reference)
     assert lm.ok and trf.ok
     idx = controlled_q_indices(robot)
     np.testing.assert_allclose(lm.q[idx], q_true[idx], atol=1e-7)
@@ -261,12 +262,18 @@ def test_paper_mocap_bags_hold_mocap_ik_output_and_ground_truth(robot, setup):
     assert {t["name"] for t in read_ground_truth(bag)["tasks"]} == {"right_grab", "com", "two_feet"}
 
 
-def test_ik_option_defaults_are_those_of_config_mocap_ik_yaml():
-    """``IKOptions()`` (used when no options are given) and the installed ``config/mocap_ik.yaml`` agree on every
-    field, so the node, the benchmarks and the library solve the same problem."""
-    from dataclasses import asdict
+def test_ik_option_defaults_have_one_home_config_mocap_ik_yaml(tmp_path, robot, setup):
+    """The IK options have no defaults of their own: ``MocapIK`` without options uses the installed
+    ``config/mocap_ik.yaml``'s (as the node and the benchmarks), and a file lacking an option is refused naming it."""
+    from dataclasses import MISSING, asdict, fields
 
     from task_recognition.config import config_file
     from task_recognition.mocap_ik import load_ik_options
 
-    assert asdict(load_ik_options(config_file("mocap_ik.yaml"))) == asdict(IKOptions())
+    assert all(f.default is MISSING and f.default_factory is MISSING for f in fields(IKOptions))
+    used = MocapIK(robot, setup.bodies).options
+    assert asdict(used) == asdict(load_ik_options(config_file("mocap_ik.yaml")))
+    lacking = tmp_path / "mocap_ik.yaml"
+    lacking.write_text(config_file("mocap_ik.yaml").read_text().replace("    tolerance:", "    # tolerance:"))
+    with pytest.raises(ConfigError, match="no IK option 'tolerance'"):
+        load_ik_options(lacking)

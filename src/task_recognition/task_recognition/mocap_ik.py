@@ -29,14 +29,15 @@ measurement.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from .config import load_yaml, require, typed_fields
+from .config import config_file, load_yaml, require
 from .configuration import Configuration
 from .errors import ConfigError, SolverError
 from .mocap_ik_problem import FrameProblem
@@ -72,7 +73,9 @@ def check_bodies(bodies: Any, robot: RobotModel | None, where: str) -> list[str]
 
 @dataclass
 class IKOptions:
-    """Parameters of the per-frame IK (defaults of ``config/mocap_ik.yaml``).
+    """Parameters of the per-frame IK. Their defaults have one home, ``config/mocap_ik.yaml`` (the ``mocap_ik``
+    node's parameters): :meth:`defaults` reads them; the node, the benchmarks and the library solve the same
+    problem.
 
     Attributes:
         position_weight: weight w_p of the translational part of the SE(3) error [1/m].
@@ -85,18 +88,34 @@ class IKOptions:
             (``scipy.optimize.least_squares``); both solve the same problem, ``lm`` is faster (``bench ik``).
     """
 
-    position_weight: float = 1.0
-    orientation_weight: float = 0.1
-    max_iterations: int = 20
-    tolerance: float = 1e-10
-    min_bodies: int = 3
-    max_position_residual_m: float = 0.05
-    solver: str = "lm"
+    position_weight: float
+    orientation_weight: float
+    max_iterations: int
+    tolerance: float
+    min_bodies: int
+    max_position_residual_m: float
+    solver: str
+
+    @staticmethod
+    def defaults() -> "IKOptions":
+        """The options of the installed ``config/mocap_ik.yaml`` (a copy: read once per process)."""
+        return replace(_default_options())
 
     @staticmethod
     def from_parameters(params: dict[str, Any], where: str) -> "IKOptions":
-        """Options from a parameter mapping (e.g. ``config/mocap_ik.yaml``'s ``ros__parameters``); unknown keys ignored."""
-        values = typed_fields(IKOptions, params, where, strict=False)
+        """Options from a parameter mapping (e.g. ``config/mocap_ik.yaml``'s ``ros__parameters``); every field is
+        required (unknown keys are ignored: the node's other parameters)."""
+        values: dict[str, Any] = {}
+        for item in fields(IKOptions):
+            if item.name not in params:
+                msg = f"{where}: no IK option {item.name!r}"
+                raise ConfigError(msg)
+            kind = {"float": float, "int": int, "str": str}[str(item.type)]
+            try:
+                values[item.name] = kind(params[item.name])
+            except (TypeError, ValueError) as err:
+                msg = f"{where}: {item.name} has an invalid value {params[item.name]!r}"
+                raise ConfigError(msg) from err
         options = IKOptions(**values)
         options.validate(where)
         return options
@@ -112,6 +131,11 @@ class IKOptions:
         if self.max_iterations < 1 or self.min_bodies < 1:
             msg = f"{where}: max_iterations and min_bodies must be >= 1"
             raise ConfigError(msg)
+
+
+@functools.lru_cache(maxsize=1)
+def _default_options() -> IKOptions:
+    return load_ik_options(config_file("mocap_ik.yaml"))
 
 
 def load_ik_options(path: str | Path, node: str = "mocap_ik") -> IKOptions:
@@ -167,7 +191,7 @@ class MocapIK:
         self.model = robot.model
         self.data = self.model.createData()
         self.bodies = check_bodies(bodies, robot, "tracked bodies")
-        self.options = options or IKOptions()
+        self.options = options or IKOptions.defaults()
         self.options.validate("IK options")
         self.tasks = [PlacementTask(f"mocap_{name}", robot, name) for name in self.bodies]
         self.columns = np.flatnonzero(robot.controlled_mask > 0)  # (n,) tangent indices solved for
