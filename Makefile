@@ -11,7 +11,8 @@ WS := $(ROOT)/ros2_ws
 PACKAGES := task_recognition sot_sim
 VENV_STAMP := $(VENV)/.make-venv.stamp
 
-# One ROS domain per make invocation (valid Fast DDS ids: 0-101, 215-232); `make test DOMAIN_ID=42` overrides.
+# One ROS domain per make invocation (valid Fast DDS ids: 0-101, 215-232); `make test DOMAIN_ID=42` overrides. For the
+# tests it is only where the search starts: each test claims a domain id no other run holds (test/conftest.py).
 DOMAIN_ID ?= $$(( $$$$ % 90 + 10 ))
 
 # Prefix of every recipe that talks ROS: the colcon overlay over the pip-installed ROS 2 of the venv (what
