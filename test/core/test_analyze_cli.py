@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from task_recognition import cli
-from task_recognition.bag import BagWriter, read_ground_truth
+from task_recognition.bag import read_ground_truth
+from task_recognition.bag_writer import BagWriter
 
 REPO = Path(__file__).resolve().parents[2]
 MOTIONS = ["1", "2a", "2b", "3a", "3b", "4a", "4b", "5a", "5b"]

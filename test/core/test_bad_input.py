@@ -5,6 +5,7 @@ never as a silent wrong set nor a traceback."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -14,7 +15,9 @@ import numpy as np
 import pytest
 
 from task_recognition import cli
-from task_recognition.bag import BagWriter, read_ground_truth, read_trajectory, typestore
+from task_recognition.bag import read_ground_truth, read_trajectory
+from task_recognition.bag_format import typestore
+from task_recognition.bag_writer import BagWriter
 
 REPO = Path(__file__).resolve().parents[2]
 SOURCE = REPO / "bags" / "paper" / "motion_2b"
@@ -232,6 +235,46 @@ def test_a_damaged_bag_is_refused_and_salvaged_on_request_past_the_damaged_chunk
     assert any("damaged chunk(s)" in w and "skipped" in w for w in report["warnings"]), report["warnings"]
     assert any("salvaged" in w and "of 701 messages" in w for w in report["warnings"]), report["warnings"]
     assert 300 < report["samples"] < 650  # the chunks after the damaged one were read
+
+
+def test_a_truncated_mcap_without_footer_is_refused_and_salvaged_up_to_its_end(tmp_path, motion, capsys):
+    """Cut at 60 % (no summary, no footer: the reader cannot open it): refused in one line; with --salvage the
+    records are read in sequence up to where the file ends, and the warnings say so and how much was read."""
+    bag = shutil.copytree(write_bag(tmp_path / "whole", motion), tmp_path / "truncated")
+    mcap = next(bag.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: int(mcap.stat().st_size * 0.6)])
+    code, _, err = analyze(capsys, str(bag))
+    assert_one_line(code, err, "cannot open", str(bag))
+    code, report, err = analyze(capsys, str(bag), "--salvage")
+    assert code == 0, err
+    assert any("truncated" in w for w in report["warnings"]), report["warnings"]
+    salvaged = next(w for w in report["warnings"] if "salvaged" in w)
+    read = int(re.search(r"/joint_states: (\d+) of 701 messages", salvaged).group(1))
+    # the complete chunks of the first 60 % (the chunk cut by the end is lost: its CRC cannot be checked)
+    assert 150 < read < 450, salvaged
+
+
+def test_a_damaged_sqlite_bag_is_salvaged_past_the_damaged_page(tmp_path, motion, capsys):
+    """One page of the sqlite3 file overwritten at 35 %: refused in one line; with --salvage the rows on the
+    damaged page are skipped and counted, and reading goes on after it (not only up to the first damage)."""
+    trajectory, truth, _ = motion
+    bag = tmp_path / "sqlite"
+    with BagWriter(bag, storage="sqlite3") as writer:
+        writer.write_ground_truth(T0_NS, truth)
+        writer.write_trajectory(trajectory, T0_NS)
+    db3 = next(bag.glob("*.db3"))
+    data = bytearray(db3.read_bytes())
+    k = int(len(data) * 0.35) // 4096 * 4096  # sqlite's page size
+    data[k:k + 4096] = b"\xa5" * 4096
+    db3.write_bytes(bytes(data))
+    code, _, err = analyze(capsys, str(bag))
+    assert_one_line(code, err, str(bag), "malformed")
+    code, report, err = analyze(capsys, str(bag), "--salvage")
+    assert code == 0, err
+    assert any("damaged pages skipped" in w for w in report["warnings"]), report["warnings"]
+    salvaged = next(w for w in report["warnings"] if "salvaged" in w)
+    read = int(re.search(r"/joint_states: (\d+) of 701 messages", salvaged).group(1))
+    assert 650 < read < 701, salvaged  # everything but the rows of the damaged page
 
 
 def test_a_bag_whose_metadata_counts_more_messages_than_it_holds_is_refused(tmp_path, motion, capsys):

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from task_recognition.bag import BagWriter, list_topics, read_ground_truth, read_messages, read_trajectory
+from task_recognition.bag import list_topics, read_ground_truth, read_messages, read_trajectory
+from task_recognition.bag_writer import BagWriter
 from task_recognition.errors import BagError
 
 T0_NS = 1_700_000_000_000_000_000

@@ -11,7 +11,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from task_recognition.bag import BagWriter, read_trajectory
+from task_recognition.bag import read_trajectory
+from task_recognition.bag_writer import BagWriter
 from task_recognition.errors import BagError
 
 T0_NS = 1_700_000_000_000_000_000

@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from task_recognition import cli
-from task_recognition.bag import BagWriter, read_ground_truth, read_trajectory
+from task_recognition.bag import read_ground_truth, read_trajectory
+from task_recognition.bag_writer import BagWriter
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -30,7 +30,8 @@ def _stream_qos():
 
 def write_small_bag(path: Path, storage: str) -> list[bytes]:
     """60 JointStates at 100 Hz, a ground truth and an extra String topic; the recorded JointState bytes."""
-    from task_recognition.bag import BagWriter, typestore
+    from task_recognition.bag_format import typestore
+    from task_recognition.bag_writer import BagWriter
 
     ts = typestore()
     positions = np.linspace(0.0, 0.5, N_SAMPLES)[:, None] * np.ones((1, 3))
@@ -133,7 +134,8 @@ def test_replay_of_the_paper_bag_2b_into_a_running_recognizer_yields_the_2b_task
     from diagnostic_msgs.msg import DiagnosticArray
 
     from sot_sim.standing import stand_before
-    from task_recognition.bag import BagWriter, read_ground_truth, read_trajectory
+    from task_recognition.bag import read_ground_truth, read_trajectory
+    from task_recognition.bag_writer import BagWriter
 
     paper = REPO_ROOT / "bags" / "paper" / "motion_2b"
     if not (paper / "metadata.yaml").is_file():

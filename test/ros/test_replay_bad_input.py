@@ -33,7 +33,7 @@ def test_a_bag_damaged_at_35_percent_is_played_as_far_as_it_reads_then_exit_2_sa
 
 
 def test_an_empty_bag_and_an_offset_past_the_end_are_one_line_errors(ros_env: dict, tmp_path: Path) -> None:
-    from task_recognition.bag import BagWriter
+    from task_recognition.bag_writer import BagWriter
 
     with BagWriter(tmp_path / "empty"):
         pass

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from task_recognition.bag import BagWriter, stamps_ns, typestore
+from task_recognition.bag_format import header, typestore
+from task_recognition.bag_writer import BagWriter, stamps_ns
 from task_recognition.calibration import MocapCalibration, calibrate, save_calibration
 from task_recognition.calibration_cli import read_mocap_bag
 from task_recognition.config import config_file
@@ -37,10 +38,6 @@ def write_mocap(bag: BagWriter, times_s: np.ndarray, poses: np.ndarray, t0_ns: i
     """Every mocap frame (T, B, 7) as a ``geometry_msgs/PoseArray`` on ``topic``, stamped ``t0_ns + times_s``."""
     types = typestore().types
     for t_ns, frame in zip(stamps_ns(times_s, t0_ns), poses):
-        header = types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
-            frame_id=MOCAP_FRAME,
-        )
         msg_poses = [
             types["geometry_msgs/msg/Pose"](
                 position=types["geometry_msgs/msg/Point"](x=float(r[0]), y=float(r[1]), z=float(r[2])),
@@ -48,7 +45,7 @@ def write_mocap(bag: BagWriter, times_s: np.ndarray, poses: np.ndarray, t0_ns: i
             )
             for r in frame
         ]
-        bag.write(topic, POSE_ARRAY_TYPE, t_ns, types[POSE_ARRAY_TYPE](header=header, poses=msg_poses))
+        bag.write(topic, POSE_ARRAY_TYPE, t_ns, types[POSE_ARRAY_TYPE](header=header(t_ns, MOCAP_FRAME), poses=msg_poses))
 
 
 def record_calibration_bag(path: Path, robot: RobotModel, setup: MocapSetup, seed: int, duration_s: float = 2.0,

@@ -17,7 +17,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from task_recognition.bag import STORAGES, BagWriter
+from task_recognition.bag_format import STORAGES
+from task_recognition.bag_writer import BagWriter
 import numpy as np
 
 from task_recognition.errors import ConfigError, SolverError, TaskRecognitionError

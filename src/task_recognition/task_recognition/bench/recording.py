@@ -1,6 +1,6 @@
 """``task-recognition bench recording``: peak memory and accuracy of ``analyze`` on a long recording.
 
-Generates a bag of ``--minutes`` at 200 Hz (written with :class:`~task_recognition.bag.BagWriter`, out of the
+Generates a bag of ``--minutes`` at 200 Hz (written with :class:`~task_recognition.bag_writer.BagWriter`, out of the
 repository: a temporary directory unless ``--out``): the nine motions of the paper's Table I over and over,
 each one as a robot would do it in a session — standing still (``--rest`` s), the motion (3 s), then back to
 half-sitting by a minimum-jerk joint interpolation (``--return`` s; not a stack-of-tasks motion, so the pool
@@ -58,7 +58,7 @@ def write_session(path: Path, robot, motions: list[tuple[np.ndarray, list[str]]]
                   return_s: float) -> list[tuple[float, float, list[str]]]:
     """Write cycles of ``motions`` ((configurations (T, nq), truth) each, in turn) for ``total_s`` to the bag
     ``path`` (joint_states + base_pose at 200 Hz); the (start, end, truth) of every motion written [s]."""
-    from task_recognition.bag import BagWriter
+    from task_recognition.bag_writer import BagWriter
 
     cycles = [(session_cycle(robot, q, rest_s, return_s), truth) for q, truth in motions]
     written, offset, k = [], 0.0, 0

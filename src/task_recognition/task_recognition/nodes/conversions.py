@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from sensor_msgs.msg import JointState
 
-from ..bag import WORLD_FRAME
+from ..bag_format import WORLD_FRAME
 from ..messages import ns_to_sec_nanosec, poses_to_array, set_pose, stamp_to_ns
 from ..results import RecognitionResult
 
