@@ -31,6 +31,7 @@ from .progress import set_quiet
 from .results import Method, RecognitionResult
 
 BAG_SUFFIXES = (".mcap", ".db3", ".bag")
+WORKER_MODULES = ("task_recognition.analyze", "rosbags.highlevel", "rosbags.typesys")  # what analyse() imports
 COLUMNS = ("bag", "motion", "start_s", "end_s", "status", "tasks", "gains", "explained", "unexplained_share",
            "warnings", "error")
 
@@ -205,7 +206,7 @@ def main(argv: list[str]) -> int:
         writer = csv.DictWriter(stream, COLUMNS)
         on_error = lambda bag, err: [error_row(bag, f"analysis failed: {type(err).__name__}: {_one_line(err)}")]  # noqa: E731
         for rows in run_all(analyse, todo, settings, jobs=args.jobs or default_jobs(), scheduler=args.scheduler,
-                            desc="batch", unit="bag", on_error=on_error):
+                            desc="batch", unit="bag", on_error=on_error, preload=WORKER_MODULES):
             for row in rows:
                 writer.writerow(to_csv(row))
                 if args.json:

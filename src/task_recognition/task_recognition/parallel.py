@@ -6,11 +6,16 @@ progress bar. ``jobs=1`` without a scheduler runs in this process (no cluster to
 "tcp://host:8786"`` uses an existing cluster (started by ``dask scheduler`` / ``dask worker``,
 dask-jobqueue or dask-kubernetes): its workers need this package installed and the input files at the same
 paths.
+
+The local cluster's worker processes are forked from a ``multiprocessing`` forkserver that has imported the
+task's module (and ``preload``) once: a worker starts with the analysis code loaded instead of importing it
+(≈ 2 CPU-s per worker), and a second cluster in the same command reuses the server.
 """
 
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -31,9 +36,62 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+# Dask's pre-spawn-environ for numpy: one BLAS thread per worker process (one worker per core)
+SINGLE_THREADED_BLAS = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+
+def start_forkserver(preload: Sequence[str]) -> None:
+    """Start the ``multiprocessing`` forkserver of the local workers, importing Dask and ``preload``.
+
+    Started first, its imports (≈ 2 s) run while this process imports Dask and starts the scheduler. Its
+    environment is the workers': single-threaded BLAS, which numpy reads when it is imported there. A server
+    already running (an earlier cluster of this process) is kept.
+    """
+    from multiprocessing import forkserver
+
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["distributed", *preload])
+    saved = {key: os.environ.get(key) for key in SINGLE_THREADED_BLAS}
+    os.environ.update(SINGLE_THREADED_BLAS)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def local_worker_config() -> dict[str, Any]:
+    """Dask settings of the local cluster's workers, for many short CPU-bound tasks.
+
+    * Forked from the forkserver of :func:`start_forkserver` (Dask's default is to spawn a fresh interpreter
+      that imports everything again).
+    * No statistical profiler: the worker samples every thread's stack every 10 ms for the dashboard, which this
+      cluster does not serve (≈ 5 % of a worker's CPU on ``batch``).
+    * No ``MALLOC_TRIM_THRESHOLD_`` (Dask sets 64 KiB to return memory to the OS early): glibc then also stops
+      raising its mmap threshold, so every array above 128 KiB (a trajectory, a Jacobian stack) is a fresh
+      mmap and page faults — twice the page faults of the same analyses in one process (measured: 918 k vs
+      481 k for 40 bags, +1.3 s of system time). The tasks here are short and leave nothing behind.
+    An existing cluster (``--scheduler``) keeps its own settings.
+    """
+    import dask
+    import distributed  # noqa: F401 - registers the distributed.* defaults
+
+    environ = {key: value for key, value in dask.config.get("distributed.nanny.pre-spawn-environ").items()
+               if key != "MALLOC_TRIM_THRESHOLD_"}
+    return {"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ,
+            "distributed.worker.multiprocessing-method": "forkserver"}
+
+
 @contextmanager
-def dask_client(jobs: int, scheduler: str | None = None) -> Iterator[Any]:
-    """A Dask client on ``scheduler``, or on a local cluster of ``jobs`` worker processes (closed on exit)."""
+def dask_client(jobs: int, scheduler: str | None = None, preload: Sequence[str] = ()) -> Iterator[Any]:
+    """A Dask client on ``scheduler``, or on a local cluster of ``jobs`` worker processes (closed on exit) that
+    start with the modules ``preload`` imported."""
+    if not scheduler:
+        start_forkserver(preload)
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -49,8 +107,9 @@ def dask_client(jobs: int, scheduler: str | None = None) -> Iterator[Any]:
         return
     # the scheduler's HTTP endpoints (health checks) move to a free port when 8787 is taken: nothing to report
     warnings.filterwarnings("ignore", message="Port 8787 is already in use", category=UserWarning)
-    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    with dask.config.set(local_worker_config()):  # read by the nannies when they are made
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR)
     try:
         with Client(cluster) as client:
             yield client
@@ -67,12 +126,14 @@ def run_all(
     desc: str = "",
     unit: str = "motion",
     on_error: Callable[[Any, BaseException], Any] | None = None,
+    preload: Sequence[str] = (),
 ) -> Iterator[Any]:
     """``function(item, *args)`` for every item, yielded in the order of ``items`` as soon as possible.
 
     ``function`` must be importable by the workers (a module-level function of an installed package). An
     exception it raises (or the loss of its worker) is passed to ``on_error(item, exception)``, whose return
-    value takes the result's place; without ``on_error`` it propagates.
+    value takes the result's place; without ``on_error`` it propagates. The local cluster's workers start with
+    ``function``'s module and the modules ``preload`` imported (what ``function`` imports when it first runs).
     """
     if jobs < 1:
         msg = f"--jobs must be >= 1, got {jobs}"
@@ -93,7 +154,8 @@ def run_all(
             return
         from dask.distributed import as_completed
 
-        with dask_client(min(jobs, len(items)), scheduler) as client:
+        modules = [name for name in (function.__module__, *preload) if name != "__main__"]
+        with dask_client(min(jobs, len(items)), scheduler, modules) as client:
             futures = client.map(function, items, *[[a] * len(items) for a in args], pure=False)
             index = {future.key: k for k, future in enumerate(futures)}
             done: dict[int, Any] = {}
