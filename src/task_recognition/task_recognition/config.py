@@ -32,6 +32,16 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     return doc
 
 
+def check_fields(obj: Any, checks: list[tuple[str, bool, str]], where: str) -> None:
+    """A :class:`ConfigError` naming the first field of ``obj`` whose check fails, or whose value is not finite;
+    ``checks`` are ``(field, passed, rule)``."""
+    for name, ok, rule in checks:
+        value = getattr(obj, name)
+        if not ok or not np.isfinite(value):
+            msg = f"{where}: {name}={value!r} {rule}"
+            raise ConfigError(msg)
+
+
 def require(doc: dict[str, Any], key: str, where: str) -> Any:
     """``doc[key]``, or a :class:`ConfigError` naming ``where`` and the missing key."""
     if key not in doc:

@@ -5,9 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from .errors import ConfigError
+from .config import check_fields
 from .trajectory import JointTrajectory
 
 
@@ -41,11 +39,7 @@ class SegmentationParams:
             ("max_buffer_samples", self.max_buffer_samples >= 10, "must be >= 10"),
             ("min_motion_samples", self.min_motion_samples >= 3, "must be >= 3"),
         ]
-        for name, ok, rule in checks:
-            value = getattr(self, name)
-            if not ok or not np.isfinite(value):
-                msg = f"{where}: {name}={value!r} {rule}"
-                raise ConfigError(msg)
+        check_fields(self, checks, where)
 
 
 @dataclass

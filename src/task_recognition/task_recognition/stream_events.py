@@ -6,8 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Sequence
 
-import numpy as np
-
+from .config import check_fields
 from .errors import ConfigError
 from .segments import Segment
 
@@ -42,11 +41,7 @@ class StreamParams:
             ("merge_wait_s", self.merge_wait_s >= self.reorder_window_s, "must be >= reorder_window_s [s]"),
             ("max_pending", self.max_pending >= 1, "must be >= 1"),
         ]
-        for name, ok, rule in checks:
-            value = getattr(self, name)
-            if not ok or not np.isfinite(value):
-                msg = f"{where}: {name}={value!r} {rule}"
-                raise ConfigError(msg)
+        check_fields(self, checks, where)
         if self.merge_tolerance_s > self.reorder_window_s > 0.0:
             msg = f"{where}: merge_tolerance_s={self.merge_tolerance_s!r} must be <= reorder_window_s"
             raise ConfigError(msg)

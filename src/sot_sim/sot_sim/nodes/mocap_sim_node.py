@@ -22,11 +22,10 @@ from __future__ import annotations
 import copy
 import sys
 import time
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
-from rclpy.duration import Duration
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from task_recognition.base_poses import StampPairs
@@ -34,14 +33,15 @@ from task_recognition.config import resolve_config_path
 from task_recognition.errors import TaskRecognitionError
 from task_recognition.messages import pose_to_xyzquat, stamp_to_ns
 from task_recognition.nodes.conversions import pose_array_msg
-from task_recognition.nodes.parameters import ParamSpec, declare_parameters, help_text
+from task_recognition.nodes.parameters import ParamSpec, help_text
 from task_recognition.nodes.qos import STREAM_QOS, stream_qos
 from task_recognition.nodes.runner import SubscriberGate, run_node
 from task_recognition.trajectory import JointTrajectory, to_configurations
 
 from sot_sim.mocap import MocapSimulator
 from sot_sim.mocap_setup import MOCAP_FRAME, MocapNoise, load_mocap_setup
-from sot_sim.scenarios import load_scenarios, simulate_scenario
+from sot_sim.nodes.playback import PlaybackNode
+from sot_sim.scenarios import simulate_scenario
 from sot_sim.standing import hold_first
 
 NODE_NAME = "mocap_sim"
@@ -92,16 +92,13 @@ def noise_from_parameters(default: MocapNoise, p: dict) -> MocapNoise:
     return noise
 
 
-class MocapSimNode(Node):
+class MocapSimNode(PlaybackNode):
     """Thin adapter around :class:`sot_sim.mocap.MocapSimulator` (see module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        self.done = False
-        self.exit_code = 0
-        p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
-        self.params = p
-        scenarios = load_scenarios(resolve_config_path(p["scenarios_file"] or "scenarios.yaml"))
+        super().__init__(NODE_NAME, PARAMETERS)
+        p = self.params
+        scenarios = self.scenarios()
         self.pool = scenarios.load_pool()
         self.robot = self.pool.robot
         setup = load_mocap_setup(resolve_config_path(p["mocap_config"] or "mocap.yaml"), self.robot)
@@ -123,16 +120,12 @@ class MocapSimNode(Node):
             return
         run = simulate_scenario(scenarios[p["scenario"]], self.pool, scenarios, duration_s=p["duration_s"] or None,
                                 rate_hz=p["rate_hz"])
-        self.times, self.configurations = hold_first(run.result.times_s, p["lead_in_s"], run.result.configurations)
+        times, self.configurations = hold_first(run.result.times_s, p["lead_in_s"], run.result.configurations)
         self.t_motion = float(run.result.times_s[0])
-        self.pub = self.create_publisher(PoseArray, "mocap/bodies", stream_qos(self.times.size))
-        self.gate = SubscriberGate(self, [self.pub], p["min_subscribers"], p["subscriber_timeout_s"],
-                                   p["start_delay_s"])
-        self.frame = 0
-        self.start_time = None
-        self.end_time = None
-        self.timer = self.create_timer(1.0 / p["rate_hz"], self._tick)
-        self.get_logger().info(summary + f"; scenario {p['scenario']}: {self.times.size} frames "
+        self.pub = self.create_publisher(PoseArray, "mocap/bodies", stream_qos(times.size))
+        gate = SubscriberGate(self, [self.pub], p["min_subscribers"], p["subscriber_timeout_s"], p["start_delay_s"])
+        self.start_playback(times, gate, 1.0 / p["rate_hz"])
+        self.get_logger().info(summary + f"; scenario {p['scenario']}: {times.size} frames "
                                f"({p['lead_in_s']:g} s standing first)")
 
     # ---------------------------------------------------------------- source: joint_states
@@ -161,32 +154,18 @@ class MocapSimNode(Node):
                                             MOCAP_FRAME))
 
     # ---------------------------------------------------------------- source: scenario
-    def _tick(self) -> None:
-        if self.end_time is not None:
-            if (self.get_clock().now() - self.end_time).nanoseconds * 1e-9 >= self.params["linger_s"]:
-                self.done = True
-            return
-        if self.start_time is None:
-            if not self.gate.open():
-                return
-            self.start_time = self.get_clock().now()
-        times = self.times
-        # catch up to the wall clock: every frame is published, none is dropped
-        elapsed = (self.get_clock().now() - self.start_time).nanoseconds * 1e-9
-        while self.frame < times.size and times[self.frame] - times[0] <= elapsed + 1e-9:
-            k = self.frame
-            stamp = (self.start_time + Duration(nanoseconds=int(round((times[k] - times[0]) * 1e9)))).to_msg()
-            frame = self.simulator.frame(self.configurations[k], max(times[k] - self.t_motion, 0.0))
-            self.pub.publish(pose_array_msg(stamp, frame, MOCAP_FRAME))
-            self.frame += 1
-        if self.frame >= times.size:
-            if self.params["loop"]:
-                self.frame, self.start_time = 0, None
-                self.gate.reset()
-                self.simulator.reset()
-            else:
-                self.get_logger().info(f"{times.size} mocap frames published")
-                self.end_time = self.get_clock().now()
+    def publish_sample(self, k: int, stamp: Any) -> None:
+        times = self.times_s
+        frame = self.simulator.frame(self.configurations[k], max(times[k] - self.t_motion, 0.0))
+        self.pub.publish(pose_array_msg(stamp, frame, MOCAP_FRAME))
+
+    def on_loop(self) -> None:
+        self.start_time = None
+        self.gate.reset()
+        self.simulator.reset()
+
+    def on_end(self) -> None:
+        self.get_logger().info(f"{self.times_s.size} mocap frames published")
 
 
 def main(argv: list[str] | None = None) -> int:

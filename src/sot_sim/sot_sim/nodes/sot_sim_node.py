@@ -24,23 +24,23 @@ from __future__ import annotations
 import json
 import sys
 import time
+from typing import Any
 
 from geometry_msgs.msg import PoseStamped
-from rclpy.duration import Duration
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from task_recognition.config import resolve_config_path
 from task_recognition.errors import ConfigError
 from task_recognition.nodes.conversions import joint_state_msg, pose_stamped_msg
-from task_recognition.nodes.parameters import ParamSpec, declare_parameters, help_text
+from task_recognition.nodes.parameters import ParamSpec, help_text
 from task_recognition.nodes.qos import LATCHED_QOS, stream_qos
 from task_recognition.nodes.runner import SubscriberGate, run_node
 from task_recognition.pool import load_pool
 
+from sot_sim.nodes.playback import PlaybackNode
 from sot_sim.physics import track_scenario
-from sot_sim.scenarios import load_scenarios, simulate_scenario
+from sot_sim.scenarios import simulate_scenario
 from sot_sim.standing import stand_before
 
 NODE_NAME = "sot_sim"
@@ -73,17 +73,13 @@ PARAMETERS = (
 )
 
 
-class SotSimNode(Node):
+class SotSimNode(PlaybackNode):
     """Publishes a precomputed stack-of-tasks motion (see module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        self.done = False
-        self.exit_code = 0
-        p = declare_parameters(self, PARAMETERS, config_name=NODE_NAME)
-        self.params = p
-        scenarios_path = resolve_config_path(p["scenarios_file"] or "scenarios.yaml")
-        scenarios = load_scenarios(scenarios_path)
+        super().__init__(NODE_NAME, PARAMETERS)
+        p = self.params
+        scenarios = self.scenarios()
         scenario = scenarios[p["scenario"]]
         pool = load_pool(resolve_config_path(p["pool_file"])) if p["pool_file"] else scenarios.load_pool()
         started = time.monotonic()
@@ -98,59 +94,34 @@ class SotSimNode(Node):
                 self.get_logger().warn(f"scenario {scenario.id}: the robot fell at t={motion.fall_time_s:.3f} s; the "
                                        "motion ends there")
         self.trajectory, self.velocities = stand_before(trajectory, velocities, p["lead_in_s"])
-        self.t_first = float(self.trajectory.times_s[0])
         if run.result.limit_violations:
             first = run.result.limit_violations[0]
             self.get_logger().warn(f"scenario {scenario.id}: joint {first[1]} leaves its limits at t={first[0]:.3f} s")
         self.get_logger().info(
             f"scenario {scenario.id} ({', '.join(scenario.task_names)}): {self.trajectory.n_samples} samples at "
             f"{p['rate_hz']:g} Hz ({p['lead_in_s']:g} s standing first) simulated in "
-            f"{time.monotonic() - started:.2f} s ({scenarios_path})")
+            f"{time.monotonic() - started:.2f} s ({resolve_config_path(p['scenarios_file'] or 'scenarios.yaml')})")
 
         qos = stream_qos(self.trajectory.n_samples)  # a whole motion fits the history
         self.joint_pub = self.create_publisher(JointState, "joint_states", qos)
         self.base_pub = self.create_publisher(PoseStamped, "base_pose", qos)
         self.truth_pub = self.create_publisher(String, "ground_truth", LATCHED_QOS)
         self.truth_pub.publish(String(data=json.dumps(run.ground_truth_dict(), sort_keys=True)))
-        self.gate = SubscriberGate(self, [self.joint_pub], p["min_subscribers"], p["subscriber_timeout_s"])
+        gate = SubscriberGate(self, [self.joint_pub], p["min_subscribers"], p["subscriber_timeout_s"])
+        self.start_playback(self.trajectory.times_s, gate, 1.0 / p["rate_hz"] if p["real_time"] else 0.01,
+                            real_time=p["real_time"], acked=(self.joint_pub, self.base_pub))
 
-        self.sample = 0
-        self.start_time = None  # node-clock time of the first sample
-        self.end_time = None
-        period = 1.0 / p["rate_hz"] if p["real_time"] else 0.01
-        self.timer = self.create_timer(period, self._tick)
+    def on_start(self) -> None:
+        self.get_logger().info(f"publishing {self.trajectory.n_samples} samples")
 
-    def _publish(self, k: int) -> None:
-        offset_ns = int(round((self.trajectory.times_s[k] - self.t_first) * 1e9))
-        stamp = (self.start_time + Duration(nanoseconds=offset_ns)).to_msg()
+    def on_end(self) -> None:
+        self.get_logger().info("motion published")
+
+    def publish_sample(self, k: int, stamp: Any) -> None:
         self.joint_pub.publish(joint_state_msg(stamp, self.trajectory.joint_names, self.trajectory.positions[k],
                                                self.velocities[k]))
         if self.trajectory.base_poses is not None:
             self.base_pub.publish(pose_stamped_msg(stamp, self.trajectory.base_poses[k]))
-
-    def _tick(self) -> None:
-        if self.end_time is not None:  # motion over: linger for late ground-truth subscribers, then exit
-            if (self.get_clock().now() - self.end_time).nanoseconds * 1e-9 >= self.params["linger_s"]:
-                self.done = True
-            return
-        if self.start_time is None:
-            if not self.gate.open():
-                return
-            self.start_time = self.get_clock().now()
-            self.get_logger().info(f"publishing {self.trajectory.n_samples} samples")
-        count = 1 if self.params["real_time"] else self.trajectory.n_samples - self.sample
-        for _ in range(count):
-            self._publish(self.sample)
-            self.sample += 1
-        if self.sample < self.trajectory.n_samples:
-            return
-        if self.params["loop"]:
-            self.sample, self.start_time = 0, self.get_clock().now()
-            return
-        for pub in (self.joint_pub, self.base_pub):
-            pub.wait_for_all_acked(Duration(seconds=5.0))
-        self.get_logger().info("motion published")
-        self.end_time = self.get_clock().now()
 
 
 def make_node(args: list[str]) -> SotSimNode:

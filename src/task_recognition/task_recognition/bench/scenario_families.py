@@ -53,7 +53,23 @@ def identifiable_motion(name: str, run, pool: TaskPool, scenarios) -> BenchMotio
     )
 
 
-class PaperMotions:
+class _SimulatedMotions:
+    """A family of simulated stack-of-tasks runs: :meth:`simulate` gives the run with its motion (the mocap family
+    sees the run through the mocap chain), :meth:`build` the motion."""
+
+    def run(self, spec: MotionSpec, pool: TaskPool) -> tuple[Any, Any]:
+        """The simulated run of ``spec`` and the scenario set it comes from (None: none)."""
+        raise NotImplementedError
+
+    def simulate(self, spec: MotionSpec, pool: TaskPool) -> tuple[Any, BenchMotion]:
+        run, scenarios = self.run(spec, pool)
+        return run, identifiable_motion(spec.name, run, pool, scenarios)
+
+    def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion:
+        return self.simulate(spec, pool)[1]
+
+
+class PaperMotions(_SimulatedMotions):
     """The paper's Table I motions, noiseless."""
 
     name = "paper"
@@ -62,18 +78,14 @@ class PaperMotions:
     def specs(self, count: int, seed: int) -> list[MotionSpec]:
         return [MotionSpec(self.name, f"motion {sc.id}", seed, {"scenario": sc.id}) for sc in _scenarios()]
 
-    def simulate(self, spec: MotionSpec, pool: TaskPool) -> tuple[Any, BenchMotion]:
+    def run(self, spec: MotionSpec, pool: TaskPool) -> tuple[Any, Any]:
         from sot_sim.scenarios import simulate_scenario
 
         scenarios = _scenarios()
-        run = simulate_scenario(scenarios[spec.params["scenario"]], pool, scenarios)
-        return run, identifiable_motion(spec.name, run, pool, scenarios)
-
-    def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion:
-        return self.simulate(spec, pool)[1]
+        return simulate_scenario(scenarios[spec.params["scenario"]], pool, scenarios), scenarios
 
 
-class RandomStacks:
+class RandomStacks(_SimulatedMotions):
     """Random feasible stacks of 2–6 pool tasks, noiseless."""
 
     name = "random"
@@ -104,16 +116,12 @@ class RandomStacks:
                 bar.update(1)
         return specs
 
-    def simulate(self, spec: MotionSpec, pool: TaskPool) -> tuple[Any, BenchMotion]:
+    def run(self, spec: MotionSpec, pool: TaskPool) -> tuple[Any, Any]:
         from sot_sim.scenarios import random_stack
 
         rng = np.random.default_rng()
         rng.bit_generator.state = spec.params["rng_state"]
-        run = random_stack(rng, pool, scenario_id=f"r{spec.params['index']:03d}", max_attempts=1)
-        return run, identifiable_motion(spec.name, run, pool, None)
-
-    def build(self, spec: MotionSpec, pool: TaskPool) -> BenchMotion:
-        return self.simulate(spec, pool)[1]
+        return random_stack(rng, pool, scenario_id=f"r{spec.params['index']:03d}", max_attempts=1), None
 
 
 class MocapMotions:
