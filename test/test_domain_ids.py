@@ -1,4 +1,4 @@
-"""The ROS domain ids of the tests (``conftest._claim_domain_id``): valid Fast DDS ids, never one that another
+"""The ROS domain ids of the tests (``ros_domains.claim_domain_id``): valid Fast DDS ids, never one that another
 test holds, in this process or in another test run going on at the same time."""
 
 from __future__ import annotations
@@ -7,13 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest import DOMAIN_IDS, _claim_domain_id, _release_domain_id
+from ros_domains import DOMAIN_IDS, claim_domain_id, release_domain_id
 
 HOLDER = r'''
 import sys
 sys.path.insert(0, sys.argv[1])
-from conftest import _claim_domain_id
-domain, _ = _claim_domain_id(int(sys.argv[2]))
+from ros_domains import claim_domain_id
+domain, _ = claim_domain_id(int(sys.argv[2]))
 print(domain, flush=True)
 sys.stdin.read()  # hold it until the test closes stdin
 '''
@@ -29,8 +29,8 @@ def test_an_id_held_by_another_test_run_is_never_claimed():
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         held = int(holder.stdout.readline())
-        domain, fd = _claim_domain_id(start)  # the same first choice: taken, so the next free one
-        _release_domain_id(fd)
+        domain, fd = claim_domain_id(start)  # the same first choice: taken, so the next free one
+        release_domain_id(fd)
         assert domain != held and domain in DOMAIN_IDS
     finally:
         holder.stdin.close()
