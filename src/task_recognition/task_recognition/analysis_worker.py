@@ -43,6 +43,13 @@ def analyze(trajectory: JointTrajectory, options: RecognitionOptions,
 
 
 def start(pool_path: Path) -> ProcessPoolExecutor:
-    """One worker process (spawned: a fresh interpreter, nothing of the parent's threads) with the pool loaded."""
-    return ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"), initializer=load,
-                               initargs=(str(pool_path),))
+    """One worker process (spawned: a fresh interpreter, nothing of the parent's threads) with the pool loaded.
+
+    The process is started now, not at the first analysis (the executor starts it at its first task): its
+    imports and pool loading (seconds on a busy machine) would otherwise delay the first motion's result and
+    queue the motions behind it.
+    """
+    executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"), initializer=load,
+                                   initargs=(str(pool_path),))
+    executor.submit(int)  # a no-op task: starts the process and its initializer
+    return executor

@@ -82,9 +82,11 @@ class JointTrajectory:
                                self.source, list(self.warnings), list(self.unknown_names))
 
 
-def support_base_placement(robot: RobotModel, q: np.ndarray, support_frame_id: int, oMsupport: pin.SE3) -> pin.SE3:
-    """Base placement that puts the support frame at ``oMsupport`` given the joint angles of ``q``."""
-    data = robot.model.createData()
+def support_base_placement(robot: RobotModel, q: np.ndarray, support_frame_id: int, oMsupport: pin.SE3,
+                           data: pin.Data | None = None) -> pin.SE3:
+    """Base placement that puts the support frame at ``oMsupport`` given the joint angles of ``q`` (``data``: a
+    ``robot.model.createData()`` to reuse, which forward kinematics overwrites)."""
+    data = robot.model.createData() if data is None else data
     q_local = q.copy()
     q_local[:7] = pin.SE3ToXYZQUAT(pin.SE3.Identity())
     pin.framesForwardKinematics(robot.model, data, q_local)
@@ -140,8 +142,8 @@ def to_configurations(trajectory: JointTrajectory, robot: RobotModel, support_fr
             data = robot.model.createData()
             pin.framesForwardKinematics(robot.model, data, robot.q_reference)
             oMsupport = pin.SE3(data.oMf[support_frame_id])
-            for k in range(trajectory.n_samples):
-                q[k, :7] = pin.SE3ToXYZQUAT(support_base_placement(robot, q[k], support_frame_id, oMsupport))
+            for k in range(trajectory.n_samples):  # one Data for all (making one costs ~1 ms on Talos, FK 5 µs)
+                q[k, :7] = pin.SE3ToXYZQUAT(support_base_placement(robot, q[k], support_frame_id, oMsupport, data))
     return q
 
 
