@@ -108,3 +108,34 @@ def test_ik_residual_jacobian_through_dintegrate_matches_finite_differences(pool
         numeric[:, j] = (problem.residual(x + dx) - problem.residual(x - dx)) / (2 * step)
     assert analytic.shape == (6 * len(ik.tasks), ik.columns.size)
     np.testing.assert_allclose(analytic, numeric, atol=1e-6)
+
+
+def test_pool_kinematics_stacked_jacobians_equal_each_tasks_own_jacobian(pool):
+    """``pool_kinematics`` builds every task's Jacobian for all samples at once from one pinocchio pass per
+    sample (:func:`frame_samples` + :func:`stacked_jacobian`): at every sample it equals the task's own
+    ``compute_jacobian`` with the target held at the first sample (locked joints zeroed), support included."""
+    import copy
+
+    from task_recognition.motion import Motion
+    from task_recognition.reverse_control.kinematics import pool_kinematics
+
+    rng = np.random.default_rng(5)
+    robot = pool.robot
+    configurations = np.array([random_configuration(robot, rng) for _ in range(5)])
+    n = configurations.shape[0]
+    zeros = np.zeros(robot.nv)
+    motion = Motion(np.arange(n) * 0.01, np.full(n, 0.01), configurations, np.zeros((n, robot.nv)), zeros,
+                    np.zeros((robot.nv, robot.nv)), False)
+    kin = pool_kinematics(motion, pool)
+    first = Configuration(robot, configurations[0])
+    for task in [pool.support, *pool.tasks]:
+        if isinstance(task, GazeTask):
+            continue  # its Jacobian depends on the gazed point: test_recognizer_batched_gaze_jacobian_...
+        own = copy.copy(task)
+        own.hold(first)
+        stacked = kin.support if task is pool.support else kin.jacobians[task.name]
+        assert stacked.shape == (n, task.dim, robot.nv)
+        for k, q in enumerate(configurations):
+            expected = own.compute_jacobian(Configuration(robot, q)) * robot.controlled_mask
+            np.testing.assert_allclose(stacked[k], expected, rtol=1e-12, atol=1e-12, err_msg=f"{task.name} sample {k}")
+

@@ -6,11 +6,13 @@ import copy
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from ..configuration import Configuration
 from ..motion import Motion
 from ..pool import TaskPool
-from ..tasks import GazeTask, Task
+from ..robot import RobotModel
+from ..tasks import ComTask, GazeTask, OrientationTask, PlacementTask, PositionTask, RelativePlacementTask, Task
 from ..tasks.gaze_task import MIN_DEPTH, image_jacobian
 
 
@@ -60,39 +62,111 @@ class PoolKinematics:
 
 def pool_kinematics(motion: Motion, pool: TaskPool, names: list[str] | None = None) -> PoolKinematics:
     """Jacobians of the support and of the pool tasks ``names`` (default: all, in pool order) at every sample of
-    ``motion`` (one pinocchio pass per sample, shared by all tasks)."""
+    ``motion``: one pinocchio pass per sample for all tasks (:func:`frame_samples`), then each task's Jacobian
+    for all samples at once (:func:`stacked_jacobian`)."""
     robot = pool.robot
     mask = robot.controlled_mask
     wanted = pool.names if names is None else [n for n in pool.names if n in names]
     tasks = {task.name: copy.copy(task) for task in pool.tasks if task.name in wanted}
     support = copy.copy(pool.support)
-    data = robot.model.createData()
-    conf0 = Configuration(robot, motion.configurations[0], data)
+    conf0 = Configuration(robot, motion.configurations[0])
     initial: dict[str, object] = {}
     for name, task in tasks.items():
         if not isinstance(task, GazeTask):
             task.hold(conf0)
             initial[name] = task.get_target()
     support.hold(conf0)
-    jac: dict[str, list[np.ndarray]] = {name: [] for name, t in tasks.items() if not isinstance(t, GazeTask)}
-    gaze = {name: t for name, t in tasks.items() if isinstance(t, GazeTask)}
-    rot: dict[str, list[np.ndarray]] = {name: [] for name in gaze}
-    pos: dict[str, list[np.ndarray]] = {name: [] for name in gaze}
-    cam: dict[str, list[np.ndarray]] = {name: [] for name in gaze}
-    sup: list[np.ndarray] = []
-    jac_tasks = [(tasks[name], rows) for name, rows in jac.items()]
-    for q in motion.configurations:
-        conf = Configuration(robot, q, data)
-        for task, rows in jac_tasks:
-            rows.append(task.compute_jacobian(conf))
-        for name, task in gaze.items():
-            placement = conf.frame_placement(task.frame_id)
-            rot[name].append(placement.rotation.copy())  # views of the placement otherwise
-            pos[name].append(placement.translation.copy())
-            cam[name].append(conf.frame_jacobian(task.frame_id))
-        sup.append(support.compute_jacobian(conf))
-    stacked = {name: np.array(rows) * mask for name, rows in jac.items()}  # (T, k, nv), locked joints zeroed
-    rot_t = {name: np.array(rows) for name, rows in rot.items()}
-    pos_t = {name: np.array(rows) for name, rows in pos.items()}
-    cam_t = {name: np.array(rows) * mask for name, rows in cam.items()}
-    return PoolKinematics(tasks, initial, stacked, rot_t, pos_t, cam_t, np.array(sup) * mask)
+    samples = frame_samples(robot, motion.configurations, [support, *tasks.values()])
+    jac = {name: stacked_jacobian(task, samples) * mask for name, task in tasks.items() if not isinstance(task, GazeTask)}
+    gaze = [name for name, task in tasks.items() if isinstance(task, GazeTask)]
+    frame = {name: tasks[name].frame_id for name in gaze}
+    rot = {name: samples.rotations[frame[name]] for name in gaze}
+    pos = {name: samples.translations[frame[name]] for name in gaze}
+    cam = {name: samples.jacobians[frame[name]] * mask for name in gaze}
+    return PoolKinematics(tasks, initial, jac, rot, pos, cam, stacked_jacobian(support, samples) * mask)
+
+
+@dataclass
+class FrameSamples:
+    """What the tasks read from pinocchio, at every sample (T) of a motion.
+
+    ``jacobians[f]`` (T, 6, nv) is frame f's body Jacobian (``LOCAL``); ``rotations[f]`` (T, 3, 3) and
+    ``translations[f]`` (T, 3) its placement in the world; ``log_jacobians[name]`` (T, 6, 6) or (T, 3, 3) the
+    ``Jlog6`` / ``Jlog3`` of a placement-like task's error; ``actions[name]`` (T, 6, 6) the adjoint of fMref of
+    a relative-placement task; ``com_jacobian`` (T, 3, nv).
+    """
+
+    jacobians: dict[int, np.ndarray]
+    rotations: dict[int, np.ndarray]
+    translations: dict[int, np.ndarray]
+    log_jacobians: dict[str, np.ndarray]
+    actions: dict[str, np.ndarray]
+    com_jacobian: np.ndarray | None
+
+
+def frame_samples(robot: RobotModel, configurations: np.ndarray, tasks: list[Task]) -> FrameSamples:
+    """One pinocchio pass per configuration (``computeJointJacobians``, then each frame the tasks read:
+    ``updateFramePlacement``, ``getFrameJacobian``; ``jacobianCenterOfMass`` from the same joint placements),
+    with the per-sample pinocchio work of the tasks' Jacobians (``Jlog6``/``Jlog3`` of their errors) in the same
+    pass. ``tasks`` hold their targets (:meth:`Task.hold`)."""
+    model = robot.model
+    data = model.createData()
+    count, nv = configurations.shape[0], model.nv
+    local = pin.ReferenceFrame.LOCAL
+    frames = sorted({f for task in tasks for f in _frames(task)})
+    placed = sorted({task.frame_id for task in tasks if isinstance(task, (PositionTask, OrientationTask, GazeTask))})
+    jacobians = {f: np.empty((count, 6, nv)) for f in frames}
+    rotations = {f: np.empty((count, 3, 3)) for f in placed}
+    translations = {f: np.empty((count, 3)) for f in placed}
+    logs = [t for t in tasks if isinstance(t, (PlacementTask, RelativePlacementTask, OrientationTask))]
+    log_jacobians = {t.name: np.empty((count, 3, 3) if isinstance(t, OrientationTask) else (count, 6, 6)) for t in logs}
+    relative = [t for t in tasks if isinstance(t, RelativePlacementTask)]
+    actions = {t.name: np.empty((count, 6, 6)) for t in relative}
+    inverse_targets = {t.name: t.target.inverse() for t in logs if not isinstance(t, OrientationTask)}
+    com = np.empty((count, 3, nv)) if any(isinstance(t, ComTask) for t in tasks) else None
+    for k, q in enumerate(configurations):
+        pin.computeJointJacobians(model, data, q)
+        placements = {}
+        for f in frames:
+            placements[f] = placement = pin.updateFramePlacement(model, data, f)  # a copy
+            jacobians[f][k] = pin.getFrameJacobian(model, data, f, local)
+            if f in rotations:
+                rotations[f][k] = placement.rotation
+                translations[f][k] = placement.translation
+        for task in logs:
+            if isinstance(task, OrientationTask):
+                log_jacobians[task.name][k] = pin.Jlog3(task.target.T @ placements[task.frame_id].rotation)
+            elif isinstance(task, RelativePlacementTask):
+                ref_m_f = placements[task.reference_id].actInv(placements[task.frame_id])
+                actions[task.name][k] = ref_m_f.inverse().action
+                log_jacobians[task.name][k] = pin.Jlog6(inverse_targets[task.name] * ref_m_f)
+            else:
+                log_jacobians[task.name][k] = pin.Jlog6(inverse_targets[task.name] * placements[task.frame_id])
+        if com is not None:
+            com[k] = pin.jacobianCenterOfMass(model, data, False)  # the joint placements of this q
+    return FrameSamples(jacobians, rotations, translations, log_jacobians, actions, com)
+
+
+def _frames(task: Task) -> list[int]:
+    """The frames whose placement and Jacobian ``task`` reads."""
+    if isinstance(task, RelativePlacementTask):
+        return [task.frame_id, task.reference_id]
+    return [task.frame_id] if hasattr(task, "frame_id") else []
+
+
+def stacked_jacobian(task: Task, samples: FrameSamples) -> np.ndarray:
+    """``task.compute_jacobian`` (T, k, nv) at every sample of ``samples``, from the same pinocchio quantities."""
+    if isinstance(task, ComTask):
+        return samples.com_jacobian
+    jac = samples.jacobians[task.frame_id]
+    if isinstance(task, PositionTask):
+        return samples.rotations[task.frame_id] @ jac[:, :3]
+    if isinstance(task, OrientationTask):
+        return samples.log_jacobians[task.name] @ jac[:, 3:]
+    if isinstance(task, RelativePlacementTask):
+        jac = jac - samples.actions[task.name] @ samples.jacobians[task.reference_id]
+        return samples.log_jacobians[task.name] @ jac
+    if isinstance(task, PlacementTask):
+        return samples.log_jacobians[task.name] @ jac
+    msg = f"task {task.name}: no stacked Jacobian for {type(task).__name__}"
+    raise TypeError(msg)

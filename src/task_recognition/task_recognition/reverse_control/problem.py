@@ -10,7 +10,7 @@ from .candidates import Candidate, Candidates
 from .kinematics import PoolKinematics
 from .noise_floor import NoiseFloor
 from .regularisation import RegularisationColumns
-from .row_space import RowSpace, unique_contributions
+from .row_space import RowSpace, StackFit, sample_contributions, stack_fit, unique_contributions
 
 
 class SelectionProblem:
@@ -67,3 +67,30 @@ class SelectionProblem:
         except np.linalg.LinAlgError:
             current = self.space_of(candidates, names).residual_norm()
             return {n: self.space_of(candidates, [m for m in names if m != n]).residual_norm() - current for n in names}
+
+    def sample_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, np.ndarray]:
+        """For each task of ``names``, at every sample: ‖P_{names without it} q̇‖² − ‖P_names q̇‖² (T,), the motion
+        only it explains there (:func:`row_space.sample_contributions`; by one row space per removal if the rows
+        are dependent). Per-sample residuals are those of q̇ alone: for a problem without regularisation."""
+        blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
+        try:
+            return dict(zip(names, sample_contributions(self.motion.velocities, blocks)))
+        except np.linalg.LinAlgError:
+            current = np.sum(self.space_of(candidates, names).residual ** 2, axis=1)
+            return {n: np.sum(self.space_of(candidates, [m for m in names if m != n]).residual ** 2, axis=1) - current for n in names}
+
+    def stack_fit(self, candidates: Candidates, names: list[str]) -> StackFit:
+        """The :class:`StackFit` of the support and the tasks ``names`` (in order) on this problem's samples
+        (:func:`row_space.stack_fit`; by one row space per prefix if the rows are dependent)."""
+        motion, reg = self.motion, self.regularisation
+        blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
+        regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
+        try:
+            return stack_fit(motion.velocities, self.weights, blocks, motion.velocity_noise_cov, regressors, upper,
+                             self.noise.step_change)
+        except np.linalg.LinAlgError:  # dependent rows somewhere along the motion: the rank-revealing path
+            spaces = [self.space_of(candidates, names[:k]) for k in range(len(names) + 1)]
+            last = spaces[-1]
+            unique = self.unique_contributions(candidates, names)
+            return StackFit([space.residual_norm() for space in spaces], last.moments, last.coefficients(),
+                            self.noise.complement_noise(last), self.noise.discretisation(last), [unique[n] for n in names])

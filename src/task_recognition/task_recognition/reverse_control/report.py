@@ -13,7 +13,7 @@ from .candidates import Candidate, Candidates
 from .paper import paper_fits
 from .problem import SelectionProblem
 from .regularisation import describe
-from .row_space import prefix_residuals, regularised_residual
+from .row_space import StackFit, regularised_residual
 
 
 def report(
@@ -35,14 +35,15 @@ def report(
     motion = problem.motion
     first_fits = {name: _own_fit(motion, candidates[name]) for name in chosen}
     fits = paper_fits(problem, candidates, chosen) if method is Method.PAPER else first_fits
-    norms, noise, coefficients = _prefix_residuals(problem, candidates, chosen)
-    unique = problem.unique_contributions(candidates, chosen) if chosen else {}
+    stack = problem.stack_fit(candidates, chosen)
+    norms = stack.residual_norms
+    unique = dict(zip(chosen, stack.unique))
     total = problem.motion_norm
     detected = [
         _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name], unique[name] / total)
         for order, name in enumerate(chosen, start=1)
     ]
-    epsilon = problem.noise.epsilon_of_noise(noise, problem.noise.discretisation(problem.space_of(candidates, chosen)))
+    epsilon = problem.noise.epsilon_of_noise(stack.complement_noise, stack.discretisation)
     fits_for_plot = []
     for name in selection_candidates:
         samples, cand = (motion, candidates[name]) if name in chosen else (selection.motion, selection_candidates[name])
@@ -59,7 +60,7 @@ def report(
         duration_s=motion.duration_s,
         first_iteration_fits=fits_for_plot,
         explained=norms[-1] <= epsilon,
-        regularisation=_regularisation(problem, candidates, chosen, coefficients),
+        regularisation=_regularisation(problem, stack),
     )
 
 
@@ -68,34 +69,16 @@ def _own_fit(motion: Motion, candidate: Candidate) -> BehaviourFit:
     return fit_behaviour(candidate.edot, motion.times_s, motion.weights_s, candidate.eta)
 
 
-def _regularisation(problem: SelectionProblem, candidates: Candidates, chosen: list[str], coefficients: np.ndarray) -> dict | None:
+def _regularisation(problem: SelectionProblem, stack: StackFit) -> dict | None:
     """The regularisation entry when the posture explains a significant part of the motion (else None)."""
-    reg = problem.regularisation
+    reg, coefficients = problem.regularisation, stack.coefficients
     if reg is None or coefficients.size < 2 or not np.any(coefficients[1:] > 0.0):
         return None
-    space = problem.space_of(candidates, chosen)
-    without = regularised_residual(space.moments[:2, :2], reg.upper[:1])[0]  # the posture's columns left out
-    contribution = without - space.residual_norm()
+    without = regularised_residual(stack.moments[:2, :2], reg.upper[:1])[0]  # the posture's columns left out
+    contribution = without - stack.residual_norms[-1]
     if not problem.noise.significant(contribution, 1):
         return None
     return describe(reg, coefficients, contribution / problem.motion_norm)
-
-
-def _prefix_residuals(
-    problem: SelectionProblem, candidates: Candidates, chosen: list[str]
-) -> tuple[list[float], float, np.ndarray]:
-    """∫‖P q̇‖² dt after the support and each prefix of ``chosen``, the noise left in the complement, and the
-    regularisation's coefficients."""
-    motion = problem.motion
-    blocks = [problem.kin.support] + [candidates[n].jacobian for n in chosen]
-    reg = problem.regularisation
-    regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
-    try:
-        return prefix_residuals(motion.velocities, motion.weights_s, blocks, motion.velocity_noise_cov, regressors, upper)
-    except np.linalg.LinAlgError:  # dependent rows somewhere along the motion: the rank-revealing path
-        spaces = [problem.space_of(candidates, chosen[:k]) for k in range(len(chosen) + 1)]
-        last = spaces[-1]
-        return [space.residual_norm() for space in spaces], problem.noise.complement_noise(last), last.coefficients()
 
 
 def _detected(

@@ -48,7 +48,8 @@ def forward(
     chosen = list(chosen)
     space = problem.space_of(candidates, chosen)
     while space.residual_norm() > noise.epsilon(space) and len(chosen) + len(exclude) < len(candidates):
-        gains = {n: space.reduction(c.jacobian) for n, c in candidates.tasks.items() if n not in chosen and n not in exclude}
+        names = [n for n in candidates if n not in chosen and n not in exclude]
+        gains = dict(zip(names, space.reductions([candidates[n].jacobian for n in names]).tolist()))
         top = max(gains.values())
         # largest explained motion; among (nearly) equal ones the smaller task
         best = max(gains, key=lambda n: (round(gains[n] / max(top, 1e-300), 6), -candidates[n].dim))
@@ -72,12 +73,13 @@ def prune_once(
     exact = not problem.motion.smoothed
     current = problem.space_of(candidates, chosen).residual_norm()
     unique = problem.unique_contributions(candidates, chosen)
+    at_floor = exact and current <= noise.epsilon(problem.space_of(candidates, chosen))  # the same for every name
     for name in reversed(chosen):
         dim = candidates[name].dim
         rest = [n for n in chosen if n != name]
         if not noise.significant(unique[name], dim):
             return candidates, rest
-        if exact and current <= noise.epsilon(problem.space_of(candidates, chosen)):
+        if at_floor:
             without = problem.space_of(candidates, rest)
             if without.residual_norm() <= noise.epsilon(without):  # exact data explained to its floor without it
                 return candidates, rest

@@ -7,7 +7,9 @@ of a set A) is the motion that A does not explain; ∫‖P^A q̇‖² dt is what
 
 from __future__ import annotations
 
+import functools
 import itertools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,39 +21,76 @@ def regularised_residual(moments: np.ndarray, upper: np.ndarray | None = None) -
     """min over 0 ≤ c ≤ upper of ∫‖r − D c‖² dt, and the minimiser c, from the moments M = ∫ [r D]ᵀ[r D] dt.
 
     ``moments`` is (1+m, 1+m) for the motion r and m global regressors D (the regularisation's columns, whose
-    coefficients are constant along the motion: a gain). A box-constrained least squares in m ≤ 3 unknowns,
-    solved exactly: the optimum is the stationary point of its free unknowns with the others at a bound, for
-    one of the 3^m active sets. m = 0 is the plain ∫‖r‖² dt.
+    coefficients are constant along the motion: a gain). m = 0 is the plain ∫‖r‖² dt. See
+    :func:`regularised_residuals` (the same for a batch of moments).
     """
-    total = float(moments[0, 0])
-    m = moments.shape[0] - 1
+    values, coefficients = regularised_residuals(moments[None], upper)
+    return float(values[0]), coefficients[0]
+
+
+def regularised_residuals(moments: np.ndarray, upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`regularised_residual` of each of a batch of moments (N, 1+m, 1+m): values (N,), minimisers (N, m).
+
+    A box-constrained least squares in m ≤ 3 unknowns, solved exactly: the optimum is the stationary point of its
+    free unknowns with the others at a bound, for one of the 3^m active sets (:func:`_active_sets`). All active
+    sets of all moments are solved at once: for active set s, the free unknowns solve their block of the normal
+    equations and the bound ones are identity rows, so one batched solve of (N, S, m, m) systems gives every
+    candidate point; the best feasible one wins (the first of equal ones, the all-zero c before any other).
+    """
+    moments = np.asarray(moments, dtype=float)
+    total = moments[:, 0, 0]
+    n, m = moments.shape[0], moments.shape[1] - 1
     if m == 0:
-        return max(total, 0.0), np.zeros(0)
-    b, c = moments[1:, 0], moments[1:, 1:]
-    ub = np.full(m, np.inf) if upper is None else np.asarray(upper, dtype=float)
-    best_value, best = total, np.zeros(m)
-    for states in itertools.product((0, 1, 2), repeat=m):  # free, at zero, at the upper bound
-        if any(state == 2 and not np.isfinite(ub[i]) for i, state in enumerate(states)):
-            continue
-        coef = np.array([ub[i] if state == 2 else 0.0 for i, state in enumerate(states)])
-        free = [i for i, state in enumerate(states) if state == 0]
-        fixed = [i for i, state in enumerate(states) if state != 0]
-        if free:
-            block = c[np.ix_(free, free)]
-            if not np.all(np.diag(block) > 0.0):
-                continue
-            rhs = b[free] - c[np.ix_(free, fixed)] @ coef[fixed]
+        return np.maximum(total, 0.0), np.zeros((n, 0))
+    b, c = moments[:, 1:, 0], moments[:, 1:, 1:]  # (N, m), (N, m, m)
+    sets = _active_sets(m, tuple(np.inf if upper is None else float(x) for x in np.broadcast_to(upper, (m,))))
+    diag_ok = ((np.diagonal(c, axis1=1, axis2=2) <= 0.0) @ sets.free.T) == 0  # (N, S): free diagonals > 0
+    systems = c[:, None] * sets.outer + sets.bound_eye  # (N, S, m, m)
+    if not diag_ok.all():
+        systems[~diag_ok] = np.eye(m)  # skipped sets: any regular system
+    rhs = sets.on * (b[:, None, :] - np.swapaxes(c @ sets.fixed.T, 1, 2)) + sets.fixed  # (N, S, m)
+    try:
+        coef = np.linalg.solve(systems, rhs[..., None])[..., 0]  # (N, S, m)
+        solved = diag_ok
+    except np.linalg.LinAlgError:  # a singular block somewhere: solve the systems one by one, skip the singular ones
+        coef, solved = np.zeros(rhs.shape), np.zeros(diag_ok.shape, dtype=bool)
+        for i, s in zip(*np.nonzero(diag_ok)):
             try:
-                sol = np.linalg.solve(block, rhs)
+                coef[i, s] = np.linalg.solve(systems[i, s], rhs[i, s])
+                solved[i, s] = True
             except np.linalg.LinAlgError:
-                continue
-            if np.any(sol < 0.0) or np.any(sol > ub[free]):
-                continue
-            coef[free] = sol
-        value = total - 2.0 * float(coef @ b) + float(coef @ c @ coef)
-        if value < best_value:
-            best_value, best = value, coef
-    return max(best_value, 0.0), best
+                pass
+    outside = ((coef < 0.0) | (coef > sets.upper)) & sets.free  # (N, S, m)
+    feasible = solved & ~outside.any(axis=2)
+    values = total[:, None] - 2.0 * (coef @ b[:, :, None])[..., 0] + np.sum((coef @ c) * coef, axis=2)
+    values = np.concatenate([total[:, None], np.where(feasible, values, np.inf)], axis=1)  # c = 0 first
+    best = np.argmin(values, axis=1)  # the first of equal values
+    coef = np.concatenate([np.zeros((n, 1, m)), coef], axis=1)
+    return np.maximum(values[np.arange(n), best], 0.0), coef[np.arange(n), best]
+
+
+@dataclass(frozen=True)
+class _ActiveSets:
+    """The active sets of :func:`regularised_residuals`, in a fixed order (S sets of m unknowns)."""
+
+    free: np.ndarray  # (S, m) bool: the free unknowns
+    on: np.ndarray  # (S, m) 1.0 for the free unknowns
+    fixed: np.ndarray  # (S, m) the bound unknowns' values (0 or the upper bound), 0 for the free ones
+    outer: np.ndarray  # (S, m, m) 1.0 in the free × free block
+    bound_eye: np.ndarray  # (S, m, m) identity rows of the bound unknowns
+    upper: np.ndarray  # (m,)
+
+
+@functools.cache
+def _active_sets(m: int, upper: tuple[float, ...]) -> _ActiveSets:
+    """Every unknown free, at zero, or at its upper bound if finite — except all at zero (c = 0, the start)."""
+    states = [s for s in itertools.product((0, 1, 2), repeat=m) if all(x != 2 or np.isfinite(upper[i]) for i, x in enumerate(s))]
+    arr = np.array([s for s in states if any(x != 1 for x in s)], dtype=int)
+    free = arr == 0
+    on = free.astype(float)
+    fixed = np.where(arr == 2, np.where(np.isfinite(upper), upper, 0.0), 0.0)
+    bound_eye = (1.0 - on)[:, :, None] * np.eye(m)
+    return _ActiveSets(free, on, fixed, on[:, :, None] * on[:, None, :], bound_eye, np.array(upper))
 
 
 class RowSpace:
@@ -76,7 +115,7 @@ class RowSpace:
 
     def _set_columns(self, columns: np.ndarray) -> None:
         self.columns = columns
-        self.moments = np.einsum("t,tni,tnj->ij", self.weights, columns, columns)
+        self.moments = weighted_moments(self.weights, columns, columns)
         self._norm, self._coefficients = regularised_residual(self.moments, self.upper)
 
     @property
@@ -99,8 +138,9 @@ class RowSpace:
         w = np.swapaxes(jacobian, 1, 2)  # (T, nv, k)
         scale = np.sum(w**2, axis=(1, 2))  # (T,)
         if self.basis.shape[2]:
+            basis_t = np.swapaxes(self.basis, 1, 2)
             for _ in range(2):  # twice is enough (Kahan–Parlett)
-                w = w - self.basis @ (np.swapaxes(self.basis, 1, 2) @ w)
+                w = w - self.basis @ (basis_t @ w)
         gram = np.swapaxes(w, 1, 2) @ w  # (T, k, k)
         floor = RANK_TOLERANCE * np.maximum(scale, 1e-300)  # (T,)
         try:  # independent rows (the usual case): W L⁻ᵀ with G = L Lᵀ is orthonormal
@@ -114,24 +154,33 @@ class RowSpace:
         inv_sqrt = np.where(keep, 1.0 / np.sqrt(np.where(keep, eigval, 1.0)), 0.0)
         return w @ (eigvec * inv_sqrt[:, None, :])
 
-    def reduction(self, jacobian: np.ndarray) -> float:
-        """How much ∫‖P (q̇ − D c)‖² dt would decrease if the rows of ``jacobian`` (T, k, nv) were projected out.
+    def reductions(self, jacobians: list[np.ndarray]) -> np.ndarray:
+        """How much ∫‖P (q̇ − D c)‖² dt would decrease if the rows of each of ``jacobians`` (T, k, nv) were
+        projected out (one value per Jacobian).
 
         With W = (I − QQᵀ) Jᵀ and a column x ⊥ Q: Wᵀ x = J x and WᵀW = J Jᵀ − (JQ)(JQ)ᵀ, so the moments the new
         rows explain, (J x)ᵀ (WᵀW)⁺ (J y), need no explicit W. Directions already in the row space have
         (J x)·v = 0, so a Tikhonov term at the rank tolerance replaces the pseudo-inverse.
         """
-        a = np.einsum("tkn,tnc->tkc", jacobian, self.columns)  # (T, k, 1+m)
-        jjt = jacobian @ np.swapaxes(jacobian, 1, 2)  # (T, k, k)
-        gram = jjt
-        if self.basis.shape[2]:
-            jq = jacobian @ self.basis  # (T, k, r)
-            gram = gram - jq @ np.swapaxes(jq, 1, 2)
-        scale = np.trace(jjt, axis1=1, axis2=2)
-        gram = gram + (RANK_TOLERANCE * np.maximum(scale, 1e-300))[:, None, None] * np.eye(gram.shape[1])
-        coords = np.linalg.solve(gram, a)
-        explained = np.einsum("t,tki,tkj->ij", self.weights, a, coords)
-        return self._norm - regularised_residual(self.moments - explained, self.upper)[0]
+        moments = np.empty((len(jacobians),) + self.moments.shape)
+        by_size: dict[int, list[int]] = {}
+        for i, jacobian in enumerate(jacobians):  # Jacobians of one task dimension are handled together
+            by_size.setdefault(jacobian.shape[1], []).append(i)
+        for k, indices in by_size.items():
+            jac = np.stack([jacobians[i] for i in indices])  # (n, T, k, nv)
+            a = jac @ self.columns  # (n, T, k, 1+m)
+            jjt = jac @ np.swapaxes(jac, 2, 3)  # (n, T, k, k)
+            gram = jjt
+            if self.basis.shape[2]:
+                jq = jac @ self.basis  # (n, T, k, r)
+                gram = gram - jq @ np.swapaxes(jq, 2, 3)
+            scale = np.trace(jjt, axis1=2, axis2=3)  # (n, T)
+            gram = gram + (RANK_TOLERANCE * np.maximum(scale, 1e-300))[:, :, None, None] * np.eye(k)
+            coords = np.linalg.solve(gram, a)
+            c = a.shape[3]
+            weighted = (a * self.weights[None, :, None, None]).reshape(len(indices), -1, c)
+            moments[indices] = self.moments - np.swapaxes(weighted, 1, 2) @ coords.reshape(len(indices), -1, c)
+        return self._norm - regularised_residuals(moments, self.upper)[0]
 
     def added(self, jacobian: np.ndarray) -> "RowSpace":
         """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
@@ -140,9 +189,14 @@ class RowSpace:
         out.weights = self.weights
         out.upper = self.upper
         out.basis = np.concatenate([self.basis, directions], axis=2)
-        coords = np.einsum("tnk,tnc->tkc", directions, self.columns)
-        out._set_columns(self.columns - np.einsum("tnk,tkc->tnc", directions, coords))
+        coords = np.swapaxes(directions, 1, 2) @ self.columns  # (T, k, 1+m)
+        out._set_columns(self.columns - directions @ coords)
         return out
+
+
+def weighted_moments(weights: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Σ_t w_t a_tᵀ b_t (i, j) for ``a`` (T, r, i) and ``b`` (T, r, j): one matrix product."""
+    return (a * weights[:, None, None]).reshape(-1, a.shape[2]).T @ b.reshape(-1, b.shape[2])
 
 
 def unit_row_gram(blocks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -171,37 +225,65 @@ def _columns(velocities: np.ndarray, regressors: np.ndarray | None) -> np.ndarra
     return np.concatenate([velocities[:, :, None], extra], axis=2)
 
 
-def prefix_residuals(
+@dataclass
+class StackFit:
+    """What the report of a set of tasks needs from its row spaces (eq. 4), on every sample.
+
+    ``residual_norms`` are ∫‖P (q̇ − D c)‖² dt after each prefix of the blocks; ``moments`` (1+m, 1+m) those of
+    [P q̇, P D] after all of them (as :attr:`RowSpace.moments`) and ``coefficients`` c there;
+    ``complement_noise`` the velocity noise expected in their complement (as :meth:`NoiseFloor.complement_noise`);
+    ``discretisation`` Σ_t w_t ‖P δ_t‖² (as :meth:`NoiseFloor.discretisation`; 0 without δ); ``unique`` the
+    rise of the residual when only one block after the first is removed (:func:`unique_contributions`).
+    """
+
+    residual_norms: list[float]
+    moments: np.ndarray
+    coefficients: np.ndarray
+    complement_noise: float
+    discretisation: float
+    unique: list[float]
+
+
+def stack_fit(
     velocities: np.ndarray,
     weights: np.ndarray,
     blocks: list[np.ndarray],
     noise_cov: np.ndarray,
     regressors: np.ndarray | None = None,
     upper: np.ndarray | None = None,
-) -> tuple[list[float], float, np.ndarray]:
-    """∫‖P (q̇ − D c)‖² dt after projecting out each prefix of ``blocks`` (Jacobians (T, k_i, nv), in order;
-    eq. 4), the velocity noise expected in the complement of all of them (as :meth:`NoiseFloor.complement_noise`),
-    and the regularisation's coefficients c after all of them (see :class:`RowSpace` for D and c).
+    step_change: np.ndarray | None = None,
+) -> StackFit:
+    """The :class:`StackFit` of ``blocks`` (Jacobians (T, k_i, nv), in order), from one factorisation per sample.
 
     One Cholesky factorisation G = L Lᵀ of the Gram matrix of all rows (rows scaled to unit norm) per sample:
-    with Y = L⁻¹ J [q̇ D], the moments explained by the first j rows are Σ_{i≤j} yᵢ yᵢᵀ. Same values as adding
+    with Y = L⁻¹ J [q̇ D δ], the moments explained by the first j rows are Σ_{i≤j} yᵢ yᵢᵀ. Same values as adding
     the blocks one by one to a :class:`RowSpace`, at a fraction of the cost; used for reporting on every sample.
     Raises ``LinAlgError`` if rows are dependent somewhere (the caller falls back to :class:`RowSpace`).
     """
     jac, gram = unit_row_gram(blocks)
     chol = _cholesky(gram)
     columns = _columns(velocities, regressors)
-    y = np.linalg.solve(chol, np.einsum("tmn,tnc->tmc", jac, columns))  # (T, m, 1+m')
-    explained = np.cumsum(np.einsum("t,tmi,tmj->mij", weights, y, y), axis=0)  # (m, 1+m', 1+m')
-    total = np.einsum("t,tni,tnj->ij", weights, columns, columns)
+    c = columns.shape[2]
+    every = columns if step_change is None else np.concatenate([columns, step_change[:, :, None]], axis=2)
+    y = np.linalg.solve(chol, jac @ every)  # (T, m, c (+1))
+    explained = np.cumsum(np.einsum("t,tmi,tmj->mij", weights, y, y), axis=0)  # (m, c (+1), c (+1))
+    total = weighted_moments(weights, every, every)
     ends = np.cumsum([b.shape[1] for b in blocks]) - 1
-    fits = [regularised_residual(total - explained[e], upper) for e in ends]
+    left = total - explained[-1]
+    values, coefficients = regularised_residuals(total[None, :c, :c] - explained[ends, :c, :c], upper)
     noise = 0.0
     if noise_cov.any():
         proj = np.linalg.solve(gram, jac @ noise_cov @ np.swapaxes(jac, 1, 2))  # G⁻¹ J Σ Jᵀ
         inside = np.trace(proj, axis1=1, axis2=2)
         noise = float(np.sum(weights * (np.trace(noise_cov) - inside)))
-    return [f[0] for f in fits], noise, fits[-1][1]
+    discretisation = 0.0 if step_change is None else float(left[c, c])
+    inverse = np.linalg.inv(gram)
+    projected = jac @ columns
+    removals = _Removals(inverse @ projected, inverse, [b.shape[1] for b in blocks])
+    remaining = total[:c, :c] - weighted_moments(weights, projected, removals.beta)
+    moments = [remaining] + [remaining + weighted_moments(weights, b, h_b) for b, h_b in removals]
+    unique = regularised_residuals(np.array(moments), upper)[0]
+    return StackFit(values.tolist(), left[:c, :c], coefficients[-1], noise, discretisation, (unique[1:] - unique[0]).tolist())
 
 
 def unique_contributions(
@@ -218,21 +300,46 @@ def unique_contributions(
     per sample for all blocks, instead of one row space per removal. Raises ``LinAlgError`` if the rows are
     dependent somewhere.
     """
+    columns = _columns(velocities, regressors)
+    projected, removals = _removals(columns, blocks)
+    total = weighted_moments(weights, columns, columns)
+    left = total - weighted_moments(weights, projected, removals.beta)
+    moments = [left] + [left + weighted_moments(weights, b, h_b) for b, h_b in removals]
+    values = regularised_residuals(np.array(moments), upper)[0]
+    return (values[1:] - values[0]).tolist()
+
+
+def sample_contributions(velocities: np.ndarray, blocks: list[np.ndarray]) -> list[np.ndarray]:
+    """For each block after the first, at every sample: ‖P' q̇(t)‖² − ‖P q̇(t)‖² (T,), P the projector of all
+    the blocks and P' that of all but this one — the motion only this block explains at each sample (eq. 4
+    for both sets; as :func:`unique_contributions`, without regressors and before integration). Raises
+    ``LinAlgError`` if the rows are dependent somewhere."""
+    _, removals = _removals(velocities[:, :, None], blocks)
+    return [np.sum(b * h_b, axis=(1, 2)) for b, h_b in removals]
+
+
+@dataclass
+class _Removals:
+    """B = G⁻¹ J C (T, m, c) and H = G⁻¹ (T, m, m) of the unit rows of ``blocks``; iterating gives, for each
+    block after the first, (B_c, H_cc⁻¹ B_c): the coefficients its removal loses."""
+
+    beta: np.ndarray
+    inverse: np.ndarray
+    sizes: list[int]
+
+    def __iter__(self):
+        start = self.sizes[0]
+        for size in self.sizes[1:]:
+            sl = slice(start, start + size)
+            b = self.beta[:, sl]
+            yield b, np.linalg.solve(self.inverse[:, sl, sl], b)
+            start += size
+
+
+def _removals(columns: np.ndarray, blocks: list[np.ndarray]) -> tuple[np.ndarray, _Removals]:
+    """J C (T, m, c) of the unit rows of ``blocks`` and their :class:`_Removals`."""
     jac, gram = unit_row_gram(blocks)
     _cholesky(gram)  # raises if rows are dependent somewhere
     inverse = np.linalg.inv(gram)
-    columns = _columns(velocities, regressors)
-    projected = np.einsum("tmn,tnc->tmc", jac, columns)  # (T, m, 1+m')
-    beta = inverse @ projected
-    total = np.einsum("t,tni,tnj->ij", weights, columns, columns)
-    left = total - np.einsum("t,tmi,tmj->ij", weights, projected, beta)
-    current = regularised_residual(left, upper)[0]
-    out, start = [], blocks[0].shape[1]
-    for block in blocks[1:]:
-        sl = slice(start, start + block.shape[1])
-        b = beta[:, sl]
-        h = inverse[:, sl, sl]
-        lost = np.einsum("t,tki,tkj->ij", weights, b, np.linalg.solve(h, b))
-        out.append(regularised_residual(left + lost, upper)[0] - current)
-        start += block.shape[1]
-    return out
+    projected = jac @ columns  # (T, m, c)
+    return projected, _Removals(inverse @ projected, inverse, [b.shape[1] for b in blocks])

@@ -40,11 +40,10 @@ def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: li
         return []
     weights, times = problem.weights, motion.times_s
     moving = weights * np.sum(motion.velocities**2, axis=1)  # (T,) w_t ‖q̇_t‖²
-    full = np.sum(problem.space_of(candidates, chosen).residual ** 2, axis=1)
+    contributions = problem.sample_contributions(candidates, chosen)
     found: list[int] = []
     for name in chosen:
-        rest = [n for n in chosen if n != name]
-        excess = weights * np.maximum(np.sum(problem.space_of(candidates, rest).residual ** 2, axis=1) - full, 0.0)
+        excess = weights * np.maximum(contributions[name], 0.0)
         for s, before_quiet in ((_entry(excess, moving), True), (_exit(excess, moving), False)):
             if s is not None and _is_switch(excess, moving, times, s, before_quiet):
                 found.append(s)
