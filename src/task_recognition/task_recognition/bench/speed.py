@@ -5,8 +5,9 @@ is analysed with the robust method. ``floor_ms`` is the time of :func:`pool_kine
 task's Jacobian at every sample); ``pinocchio_floor_ms`` the bare pinocchio pass over the same configurations
 (``computeJointJacobians``, ``updateFramePlacements``, ``getFrameJacobian`` of every pool frame,
 ``jacobianCenterOfMass``) — what is left once no Python surrounds pinocchio. All are medians of repeated runs
-in the same process (wall time; ``cpu_ms`` is the process CPU time of the analysis, less sensitive to a busy
-machine). The growth table repeats this for 250/500/1000/2000 samples.
+in the same process (wall time; ``cpu_ms`` and ``pinocchio_floor_cpu_ms`` are process CPU times, less
+sensitive to a busy machine, and ``cpu_ratio_to_pinocchio_floor`` their ratio). The growth table repeats this
+for 250/500/1000/2000 samples.
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ def measure(samples: int, repeats: int, scenario_id: str, method: Method) -> dic
         "cpu_ms": _median_ms(lambda: recognize(trajectory, pool, options), repeats, time.process_time),
         "floor_ms": _median_ms(lambda: pool_kinematics(motion, pool), repeats),
         "pinocchio_floor_ms": _median_ms(lambda: pinocchio_pass(motion, pool), repeats),
+        "pinocchio_floor_cpu_ms": _median_ms(lambda: pinocchio_pass(motion, pool), repeats, time.process_time),
     }
 
 
@@ -92,6 +94,7 @@ def main(argv: list[str]) -> int:
     report["method"] = method.value
     report["ratio_to_floor"] = report["median_ms"] / report["floor_ms"]
     report["ratio_to_pinocchio_floor"] = report["median_ms"] / report["pinocchio_floor_ms"]
+    report["cpu_ratio_to_pinocchio_floor"] = report["cpu_ms"] / report["pinocchio_floor_cpu_ms"]
     report["load_average"] = list(os.getloadavg())
     report["growth"] = [measure(n, max(3, args.repeats // 2), args.scenario, method) for n in (250, 500, 1000, 2000)]
     if args.json:
@@ -99,11 +102,13 @@ def main(argv: list[str]) -> int:
         return 0
     print(f"{report['samples']} samples, {report['pool_size']} tasks, method {method.value}: median {report['median_ms']:.1f} ms "
           f"(CPU {report['cpu_ms']:.1f} ms), pool_kinematics {report['floor_ms']:.1f} ms, bare pinocchio pass "
-          f"{report['pinocchio_floor_ms']:.1f} ms (ratio {report['ratio_to_pinocchio_floor']:.2f}); load average "
+          f"{report['pinocchio_floor_ms']:.1f} ms (ratio {report['ratio_to_pinocchio_floor']:.2f}; CPU: pass "
+          f"{report['pinocchio_floor_cpu_ms']:.1f} ms, ratio {report['cpu_ratio_to_pinocchio_floor']:.2f}); load average "
           + " / ".join(f"{x:.2f}" for x in report["load_average"]))
-    print("| samples | median [ms] | CPU [ms] | pinocchio pass [ms] | ratio | ms/sample |")
-    print("|---|---|---|---|---|---|")
+    print("| samples | median [ms] | CPU [ms] | pinocchio pass [ms] | pass CPU [ms] | CPU ratio | CPU ms/sample |")
+    print("|---|---|---|---|---|---|---|")
     for row in report["growth"]:
         print(f"| {row['samples']} | {row['median_ms']:.1f} | {row['cpu_ms']:.1f} | {row['pinocchio_floor_ms']:.1f} "
-              f"| {row['median_ms'] / row['pinocchio_floor_ms']:.2f} | {row['median_ms'] / row['samples']:.3f} |")
+              f"| {row['pinocchio_floor_cpu_ms']:.1f} | {row['cpu_ms'] / row['pinocchio_floor_cpu_ms']:.2f} "
+              f"| {row['cpu_ms'] / row['samples']:.3f} |")
     return 0

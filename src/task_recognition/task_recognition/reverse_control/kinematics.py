@@ -116,34 +116,37 @@ def frame_samples(robot: RobotModel, configurations: np.ndarray, tasks: list[Tas
     frames = sorted({f for task in tasks for f in _frames(task)})
     placed = sorted({task.frame_id for task in tasks if isinstance(task, (PositionTask, OrientationTask, GazeTask))})
     jacobians = {f: np.empty((count, 6, nv)) for f in frames}
-    rotations = {f: np.empty((count, 3, 3)) for f in placed}
-    translations = {f: np.empty((count, 3)) for f in placed}
-    logs = [t for t in tasks if isinstance(t, (PlacementTask, RelativePlacementTask, OrientationTask))]
-    log_jacobians = {t.name: np.empty((count, 3, 3) if isinstance(t, OrientationTask) else (count, 6, 6)) for t in logs}
-    relative = [t for t in tasks if isinstance(t, RelativePlacementTask)]
-    actions = {t.name: np.empty((count, 6, 6)) for t in relative}
-    inverse_targets = {t.name: t.target.inverse() for t in logs if not isinstance(t, OrientationTask)}
+    homogeneous = {f: np.empty((count, 4, 4)) for f in placed}
+    log_jacobians = {t.name: np.empty((count, 3, 3) if isinstance(t, OrientationTask) else (count, 6, 6))
+                     for t in tasks if isinstance(t, (PlacementTask, RelativePlacementTask, OrientationTask))}
+    actions = {t.name: np.empty((count, 6, 6)) for t in tasks if isinstance(t, RelativePlacementTask)}
+    # what each sample computes, resolved once: (frame, its Jacobians, its placements or None), then per task kind
+    per_frame = [(f, jacobians[f], homogeneous.get(f)) for f in frames]
+    orientations = [(t.target.T, t.frame_id, log_jacobians[t.name]) for t in tasks if isinstance(t, OrientationTask)]
+    placements_ = [(t.target.inverse(), t.frame_id, log_jacobians[t.name]) for t in tasks if isinstance(t, PlacementTask)]
+    relatives = [(t.target.inverse(), t.reference_id, t.frame_id, actions[t.name], log_jacobians[t.name])
+                 for t in tasks if isinstance(t, RelativePlacementTask)]
     com = np.empty((count, 3, nv)) if any(isinstance(t, ComTask) for t in tasks) else None
     for k, q in enumerate(configurations):
         pin.computeJointJacobians(model, data, q)
-        placements = {}
-        for f in frames:
-            placements[f] = placement = pin.updateFramePlacement(model, data, f)  # a copy
-            jacobians[f][k] = pin.getFrameJacobian(model, data, f, local)
-            if f in rotations:
-                rotations[f][k] = placement.rotation
-                translations[f][k] = placement.translation
-        for task in logs:
-            if isinstance(task, OrientationTask):
-                log_jacobians[task.name][k] = pin.Jlog3(task.target.T @ placements[task.frame_id].rotation)
-            elif isinstance(task, RelativePlacementTask):
-                ref_m_f = placements[task.reference_id].actInv(placements[task.frame_id])
-                actions[task.name][k] = ref_m_f.inverse().action
-                log_jacobians[task.name][k] = pin.Jlog6(inverse_targets[task.name] * ref_m_f)
-            else:
-                log_jacobians[task.name][k] = pin.Jlog6(inverse_targets[task.name] * placements[task.frame_id])
+        placed_k = {}
+        for f, jac, hom in per_frame:
+            placed_k[f] = placement = pin.updateFramePlacement(model, data, f)  # a copy
+            jac[k] = pin.getFrameJacobian(model, data, f, local)
+            if hom is not None:
+                hom[k] = placement.homogeneous
+        for target_t, f, out in orientations:
+            out[k] = pin.Jlog3(target_t @ placed_k[f].rotation)
+        for inverse_target, f, out in placements_:
+            out[k] = pin.Jlog6(inverse_target * placed_k[f])
+        for inverse_target, ref, f, action, out in relatives:
+            ref_m_f = placed_k[ref].actInv(placed_k[f])
+            action[k] = ref_m_f.inverse().action
+            out[k] = pin.Jlog6(inverse_target * ref_m_f)
         if com is not None:
             com[k] = pin.jacobianCenterOfMass(model, data, False)  # the joint placements of this q
+    rotations = {f: hom[:, :3, :3] for f, hom in homogeneous.items()}
+    translations = {f: hom[:, :3, 3] for f, hom in homogeneous.items()}
     return FrameSamples(jacobians, rotations, translations, log_jacobians, actions, com)
 
 

@@ -81,16 +81,19 @@ class SelectionProblem:
 
     def stack_fit(self, candidates: Candidates, names: list[str]) -> StackFit:
         """The :class:`StackFit` of the support and the tasks ``names`` (in order) on this problem's samples
-        (:func:`row_space.stack_fit`; by one row space per prefix if the rows are dependent)."""
+        (:func:`row_space.stack_fit`, with δ of the discretisation as its error field when there is one; by one
+        row space per prefix if the rows are dependent)."""
         motion, reg = self.motion, self.regularisation
         blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
         regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
+        change = self.noise.step_change
         try:
             return stack_fit(motion.velocities, self.weights, blocks, motion.velocity_noise_cov, regressors, upper,
-                             self.noise.step_change)
+                             None if change is None else change[None])
         except np.linalg.LinAlgError:  # dependent rows somewhere along the motion: the rank-revealing path
             spaces = [self.space_of(candidates, names[:k]) for k in range(len(names) + 1)]
             last = spaces[-1]
             unique = self.unique_contributions(candidates, names)
             return StackFit([space.residual_norm() for space in spaces], last.moments, last.coefficients(),
-                            self.noise.complement_noise(last), self.noise.discretisation(last), [unique[n] for n in names])
+                            self.noise.complement_noise(last), np.array([self.noise.discretisation(last)] if change is not None else []),
+                            [unique[n] for n in names])

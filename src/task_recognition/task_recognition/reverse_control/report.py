@@ -43,7 +43,7 @@ def report(
         _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name], unique[name] / total)
         for order, name in enumerate(chosen, start=1)
     ]
-    epsilon = problem.noise.epsilon_of_noise(stack.complement_noise, stack.discretisation)
+    epsilon = problem.noise.epsilon_of_noise(stack.complement_noise, float(np.sum(stack.outside)))  # δ: discretisation
     fits_for_plot = []
     for name in selection_candidates:
         samples, cand = (motion, candidates[name]) if name in chosen else (selection.motion, selection_candidates[name])

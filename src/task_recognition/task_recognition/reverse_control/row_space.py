@@ -146,7 +146,7 @@ class RowSpace:
         try:  # independent rows (the usual case): W L⁻ᵀ with G = L Lᵀ is orthonormal
             chol = np.linalg.cholesky(gram)
             if np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > floor[:, None]):
-                return np.swapaxes(np.linalg.solve(chol, np.swapaxes(w, 1, 2)), 1, 2)
+                return w @ np.swapaxes(np.linalg.inv(chol), 1, 2)  # k × k inverses: cheaper than k × nv solves
         except np.linalg.LinAlgError:
             pass
         eigval, eigvec = np.linalg.eigh(gram)  # rank-revealing path: drop directions already in the basis
@@ -232,15 +232,16 @@ class StackFit:
     ``residual_norms`` are ∫‖P (q̇ − D c)‖² dt after each prefix of the blocks; ``moments`` (1+m, 1+m) those of
     [P q̇, P D] after all of them (as :attr:`RowSpace.moments`) and ``coefficients`` c there;
     ``complement_noise`` the velocity noise expected in their complement (as :meth:`NoiseFloor.complement_noise`);
-    ``discretisation`` Σ_t w_t ‖P δ_t‖² (as :meth:`NoiseFloor.discretisation`; 0 without δ); ``unique`` the
-    rise of the residual when only one block after the first is removed (:func:`unique_contributions`).
+    ``outside`` (K,) Σ_t w_t ‖P e_t‖² for each of K velocity-error fields e (e.g. δ of
+    :meth:`NoiseFloor.discretisation`); ``unique`` the rise of the residual when only one block after the first is
+    removed (:func:`unique_contributions`).
     """
 
     residual_norms: list[float]
     moments: np.ndarray
     coefficients: np.ndarray
     complement_noise: float
-    discretisation: float
+    outside: np.ndarray
     unique: list[float]
 
 
@@ -251,12 +252,12 @@ def stack_fit(
     noise_cov: np.ndarray,
     regressors: np.ndarray | None = None,
     upper: np.ndarray | None = None,
-    step_change: np.ndarray | None = None,
+    errors: np.ndarray | None = None,
 ) -> StackFit:
     """The :class:`StackFit` of ``blocks`` (Jacobians (T, k_i, nv), in order), from one factorisation per sample.
 
     One Cholesky factorisation G = L Lᵀ of the Gram matrix of all rows (rows scaled to unit norm) per sample:
-    with Y = L⁻¹ J [q̇ D δ], the moments explained by the first j rows are Σ_{i≤j} yᵢ yᵢᵀ. Same values as adding
+    with Y = L⁻¹ J [q̇ D e₁ … e_K], the moments explained by the first j rows are Σ_{i≤j} yᵢ yᵢᵀ. Same values as adding
     the blocks one by one to a :class:`RowSpace`, at a fraction of the cost; used for reporting on every sample.
     Raises ``LinAlgError`` if rows are dependent somewhere (the caller falls back to :class:`RowSpace`).
     """
@@ -264,9 +265,9 @@ def stack_fit(
     chol = _cholesky(gram)
     columns = _columns(velocities, regressors)
     c = columns.shape[2]
-    every = columns if step_change is None else np.concatenate([columns, step_change[:, :, None]], axis=2)
-    y = np.linalg.solve(chol, jac @ every)  # (T, m, c (+1))
-    explained = np.cumsum(np.einsum("t,tmi,tmj->mij", weights, y, y), axis=0)  # (m, c (+1), c (+1))
+    every = columns if errors is None else np.concatenate([columns, np.moveaxis(errors, 0, 2)], axis=2)
+    y = np.linalg.solve(chol, jac @ every)  # (T, m, c + K)
+    explained = np.cumsum(np.einsum("t,tmi,tmj->mij", weights, y, y), axis=0)  # (m, c + K, c + K)
     total = weighted_moments(weights, every, every)
     ends = np.cumsum([b.shape[1] for b in blocks]) - 1
     left = total - explained[-1]
@@ -276,14 +277,14 @@ def stack_fit(
         proj = np.linalg.solve(gram, jac @ noise_cov @ np.swapaxes(jac, 1, 2))  # G⁻¹ J Σ Jᵀ
         inside = np.trace(proj, axis1=1, axis2=2)
         noise = float(np.sum(weights * (np.trace(noise_cov) - inside)))
-    discretisation = 0.0 if step_change is None else float(left[c, c])
+    outside = np.diagonal(left)[c:].copy()
     inverse = np.linalg.inv(gram)
     projected = jac @ columns
     removals = _Removals(inverse @ projected, inverse, [b.shape[1] for b in blocks])
     remaining = total[:c, :c] - weighted_moments(weights, projected, removals.beta)
     moments = [remaining] + [remaining + weighted_moments(weights, b, h_b) for b, h_b in removals]
     unique = regularised_residuals(np.array(moments), upper)[0]
-    return StackFit(values.tolist(), left[:c, :c], coefficients[-1], noise, discretisation, (unique[1:] - unique[0]).tolist())
+    return StackFit(values.tolist(), left[:c, :c], coefficients[-1], noise, outside, (unique[1:] - unique[0]).tolist())
 
 
 def unique_contributions(
