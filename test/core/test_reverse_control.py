@@ -148,3 +148,38 @@ def test_base_is_reconstructed_from_the_support_foot_when_absent(runs, module_po
     traj.base_poses = None
     result = recognize(traj, module_pool)
     assert sorted(result.names) == sorted(gt.name for gt in runs["2a"].ground_truth)
+
+
+def test_one_factorisation_report_equals_row_spaces_built_block_by_block(runs, module_pool):
+    """The report's quantities from one Cholesky factorisation per sample (``SelectionProblem.stack_fit``,
+    ``sample_contributions``) equal those of row spaces built block by block (eq. 4): the residual after each
+    prefix, the regularisation's moments, the discretisation error outside the rows, each task's unique share,
+    and the per-sample motion only one task explains — with the posture regressors, on a wrong (incomplete) set."""
+    from task_recognition.reverse_control.candidates import build_candidates
+    from task_recognition.reverse_control.discretisation import step_change
+    from task_recognition.reverse_control.problem import SelectionProblem
+    from task_recognition.reverse_control.regularisation import regularisation_columns
+
+    pool = module_pool
+    motion = prepare_motion(trajectory_of(runs["2b"], pool), pool.robot, pool.support.frame_id)
+    names = ["right_grab", "com", "chest"]  # the truth lacks chest and has left_grab, two_feet: a residual is left
+    kin = pool_kinematics(motion, pool, names)
+    candidates = build_candidates(kin, motion, {})
+    reg = regularisation_columns(motion, pool)
+    problem = SelectionProblem(motion, kin, None, reg, step_change(motion))
+    fit = problem.stack_fit(candidates, names)
+    spaces = [problem.space_of(candidates, names[:k]) for k in range(len(names) + 1)]
+    scale = motion.motion_norm()
+    assert spaces[-1].residual_norm() > 1e-3 * scale
+    np.testing.assert_allclose(fit.residual_norms, [s.residual_norm() for s in spaces], rtol=1e-9, atol=1e-12 * scale)
+    np.testing.assert_allclose(fit.moments, spaces[-1].moments, rtol=1e-9, atol=1e-12 * scale)
+    np.testing.assert_allclose(fit.outside, [problem.noise.discretisation(spaces[-1])], rtol=1e-9, atol=1e-14 * scale)
+    for name, share in zip(names, fit.unique):
+        without = problem.space_of(candidates, [n for n in names if n != name]).residual_norm()
+        np.testing.assert_allclose(share, without - spaces[-1].residual_norm(), rtol=1e-8, atol=1e-12 * scale)
+    local = SelectionProblem(motion, kin, None)
+    per_sample = local.sample_contributions(candidates, names)
+    full = np.sum(local.space_of(candidates, names).residual ** 2, axis=1)
+    for name in names:
+        rest = np.sum(local.space_of(candidates, [n for n in names if n != name]).residual ** 2, axis=1)
+        np.testing.assert_allclose(per_sample[name], rest - full, rtol=1e-8, atol=1e-12 * np.max(full + rest))

@@ -102,7 +102,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         indices = switch_indices(local, candidates, chosen)
         if indices:
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
-    full = SelectionProblem(motion, kin, options.epsilon, reg, change)
+    full = SelectionProblem(motion, kin, options.epsilon, reg, change, shares_rows_with=local if options.switches else None)
     result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates)
     result.warnings[:0] = warnings
     return result

@@ -10,7 +10,7 @@ from .candidates import Candidate, Candidates
 from .kinematics import PoolKinematics
 from .noise_floor import NoiseFloor
 from .regularisation import RegularisationColumns
-from .row_space import RowSpace, StackFit, sample_contributions, stack_fit, unique_contributions
+from .row_space import RowFactorisation, RowSpace, StackFit, sample_contributions, stack_fit, unique_contributions
 
 
 class SelectionProblem:
@@ -28,6 +28,7 @@ class SelectionProblem:
         epsilon: float | None,
         regularisation: RegularisationColumns | None = None,
         step_change: np.ndarray | None = None,
+        shares_rows_with: "SelectionProblem | None" = None,
     ) -> None:
         self.motion, self.kin = motion, kin
         self.regularisation = regularisation
@@ -36,6 +37,14 @@ class SelectionProblem:
         self.noise = NoiseFloor.of(motion, epsilon, step_change)
         self._base: RowSpace | None = None
         self._spaces: dict[tuple[Candidate, ...], RowSpace] = {}
+        # factorisations of the support and candidate rows (None: dependent rows), shared by the problems of one
+        # motion and kinematics (``shares_rows_with``): they do not depend on the columns or the noise floor
+        self._rows: dict[tuple[Candidate, ...], RowFactorisation | None] = (
+            {} if shares_rows_with is None else shares_rows_with._rows
+        )
+        if shares_rows_with is not None and shares_rows_with.kin is not kin:
+            msg = "problems share row factorisations only with the same kinematics"
+            raise ValueError(msg)
 
     @property
     def base(self) -> RowSpace:
@@ -56,44 +65,52 @@ class SelectionProblem:
             self._spaces[key] = self.base if not chain else self._space(chain[:-1]).added(chain[-1].jacobian)
         return self._spaces[key]
 
+    def rows_of(self, candidates: Candidates, names: list[str]) -> RowFactorisation | None:
+        """The :class:`RowFactorisation` of the support and the tasks ``names`` (in order), None if their rows are
+        dependent somewhere (memoised)."""
+        key = tuple(candidates[n] for n in names)
+        if key not in self._rows:
+            try:
+                self._rows[key] = RowFactorisation.of([self.kin.support] + [c.jacobian for c in key])
+            except np.linalg.LinAlgError:
+                self._rows[key] = None
+        return self._rows[key]
+
     def unique_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, float]:
         """For each task of ``names``: R(names without it) − R(names), the motion only it explains
         (:func:`row_space.unique_contributions`; by one row space per removal if the rows are dependent)."""
-        blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
-        try:
-            reg = self.regularisation
-            regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
-            return dict(zip(names, unique_contributions(self.motion.velocities, self.weights, blocks, regressors, upper)))
-        except np.linalg.LinAlgError:
+        rows = self.rows_of(candidates, names)
+        if rows is None:
             current = self.space_of(candidates, names).residual_norm()
             return {n: self.space_of(candidates, [m for m in names if m != n]).residual_norm() - current for n in names}
+        reg = self.regularisation
+        regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
+        return dict(zip(names, unique_contributions(rows, self.motion.velocities, self.weights, regressors, upper)))
 
     def sample_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, np.ndarray]:
         """For each task of ``names``, at every sample: ‖P_{names without it} q̇‖² − ‖P_names q̇‖² (T,), the motion
         only it explains there (:func:`row_space.sample_contributions`; by one row space per removal if the rows
         are dependent). Per-sample residuals are those of q̇ alone: for a problem without regularisation."""
-        blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
-        try:
-            return dict(zip(names, sample_contributions(self.motion.velocities, blocks)))
-        except np.linalg.LinAlgError:
+        rows = self.rows_of(candidates, names)
+        if rows is None:
             current = np.sum(self.space_of(candidates, names).residual ** 2, axis=1)
             return {n: np.sum(self.space_of(candidates, [m for m in names if m != n]).residual ** 2, axis=1) - current for n in names}
+        return dict(zip(names, sample_contributions(rows, self.motion.velocities)))
 
     def stack_fit(self, candidates: Candidates, names: list[str]) -> StackFit:
         """The :class:`StackFit` of the support and the tasks ``names`` (in order) on this problem's samples
         (:func:`row_space.stack_fit`, with δ of the discretisation as its error field when there is one; by one
         row space per prefix if the rows are dependent)."""
         motion, reg = self.motion, self.regularisation
-        blocks = [self.kin.support] + [candidates[n].jacobian for n in names]
         regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
         change = self.noise.step_change
-        try:
-            return stack_fit(motion.velocities, self.weights, blocks, motion.velocity_noise_cov, regressors, upper,
+        rows = self.rows_of(candidates, names)
+        if rows is not None:
+            return stack_fit(rows, motion.velocities, self.weights, motion.velocity_noise_cov, regressors, upper,
                              None if change is None else change[None])
-        except np.linalg.LinAlgError:  # dependent rows somewhere along the motion: the rank-revealing path
-            spaces = [self.space_of(candidates, names[:k]) for k in range(len(names) + 1)]
-            last = spaces[-1]
-            unique = self.unique_contributions(candidates, names)
-            return StackFit([space.residual_norm() for space in spaces], last.moments, last.coefficients(),
-                            self.noise.complement_noise(last), np.array([self.noise.discretisation(last)] if change is not None else []),
-                            [unique[n] for n in names])
+        spaces = [self.space_of(candidates, names[:k]) for k in range(len(names) + 1)]  # the rank-revealing path
+        last = spaces[-1]
+        unique = self.unique_contributions(candidates, names)
+        outside = np.array([self.noise.discretisation(last)] if change is not None else [])
+        return StackFit([space.residual_norm() for space in spaces], last.moments, last.coefficients(),
+                        self.noise.complement_noise(last), outside, [unique[n] for n in names])

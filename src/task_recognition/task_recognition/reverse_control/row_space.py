@@ -246,63 +246,55 @@ class StackFit:
 
 
 def stack_fit(
+    rows: "RowFactorisation",
     velocities: np.ndarray,
     weights: np.ndarray,
-    blocks: list[np.ndarray],
     noise_cov: np.ndarray,
     regressors: np.ndarray | None = None,
     upper: np.ndarray | None = None,
     errors: np.ndarray | None = None,
 ) -> StackFit:
-    """The :class:`StackFit` of ``blocks`` (Jacobians (T, k_i, nv), in order), from one factorisation per sample.
+    """The :class:`StackFit` of the blocks of ``rows`` (in order), from their one factorisation per sample.
 
-    One Cholesky factorisation G = L Lᵀ of the Gram matrix of all rows (rows scaled to unit norm) per sample:
-    with Y = L⁻¹ J [q̇ D e₁ … e_K], the moments explained by the first j rows are Σ_{i≤j} yᵢ yᵢᵀ. Same values as adding
-    the blocks one by one to a :class:`RowSpace`, at a fraction of the cost; used for reporting on every sample.
-    Raises ``LinAlgError`` if rows are dependent somewhere (the caller falls back to :class:`RowSpace`).
+    With G = L Lᵀ the Gram matrix of all rows (rows scaled to unit norm) and Y = L⁻¹ J [q̇ D e₁ … e_K], the
+    moments explained by the first j rows are Σ_{i≤j} yᵢ yᵢᵀ. Same values as adding the blocks one by one to a
+    :class:`RowSpace`, at a fraction of the cost; used for reporting on every sample.
     """
-    jac, gram = unit_row_gram(blocks)
-    chol = _cholesky(gram)
     columns = _columns(velocities, regressors)
     c = columns.shape[2]
     every = columns if errors is None else np.concatenate([columns, np.moveaxis(errors, 0, 2)], axis=2)
-    y = np.linalg.solve(chol, jac @ every)  # (T, m, c + K)
+    y = rows.chol_inverse @ (rows.rows @ every)  # (T, m, c + K)
     explained = np.cumsum(np.einsum("t,tmi,tmj->mij", weights, y, y), axis=0)  # (m, c + K, c + K)
     total = weighted_moments(weights, every, every)
-    ends = np.cumsum([b.shape[1] for b in blocks]) - 1
+    ends = np.cumsum(rows.sizes) - 1
     left = total - explained[-1]
     values, coefficients = regularised_residuals(total[None, :c, :c] - explained[ends, :c, :c], upper)
     noise = 0.0
     if noise_cov.any():
-        proj = np.linalg.solve(gram, jac @ noise_cov @ np.swapaxes(jac, 1, 2))  # G⁻¹ J Σ Jᵀ
-        inside = np.trace(proj, axis1=1, axis2=2)
+        jac = rows.rows
+        inside = np.trace(rows.inverse @ (jac @ noise_cov @ np.swapaxes(jac, 1, 2)), axis1=1, axis2=2)  # tr G⁻¹ J Σ Jᵀ
         noise = float(np.sum(weights * (np.trace(noise_cov) - inside)))
-    outside = np.diagonal(left)[c:].copy()
-    inverse = np.linalg.inv(gram)
-    projected = jac @ columns
-    removals = _Removals(inverse @ projected, inverse, [b.shape[1] for b in blocks])
-    remaining = total[:c, :c] - weighted_moments(weights, projected, removals.beta)
-    moments = [remaining] + [remaining + weighted_moments(weights, b, h_b) for b, h_b in removals]
-    unique = regularised_residuals(np.array(moments), upper)[0]
-    return StackFit(values.tolist(), left[:c, :c], coefficients[-1], noise, outside, (unique[1:] - unique[0]).tolist())
+    unique = unique_contributions(rows, velocities, weights, regressors, upper)
+    return StackFit(values.tolist(), left[:c, :c], coefficients[-1], noise, np.diagonal(left)[c:].copy(), unique)
 
 
 def unique_contributions(
+    rows: "RowFactorisation",
     velocities: np.ndarray,
     weights: np.ndarray,
-    blocks: list[np.ndarray],
     regressors: np.ndarray | None = None,
     upper: np.ndarray | None = None,
 ) -> list[float]:
-    """For each block after the first: how much ∫‖P (q̇ − D c)‖² dt rises when only that block is removed.
+    """For each block of ``rows`` after the first: how much ∫‖P (q̇ − D c)‖² dt rises when only that block is
+    removed.
 
     With G the Gram matrix of all rows (unit rows), B = G⁻¹ J [q̇ D] the least-squares coefficients and
     H = G⁻¹, removing block c lowers the explained moments by B_cᵀ (H_cc)⁻¹ B_c at each sample — one inverse
-    per sample for all blocks, instead of one row space per removal. Raises ``LinAlgError`` if the rows are
-    dependent somewhere.
+    per sample for all blocks, instead of one row space per removal.
     """
     columns = _columns(velocities, regressors)
-    projected, removals = _removals(columns, blocks)
+    projected = rows.rows @ columns  # (T, m, 1+m')
+    removals = rows.removals(projected)
     total = weighted_moments(weights, columns, columns)
     left = total - weighted_moments(weights, projected, removals.beta)
     moments = [left] + [left + weighted_moments(weights, b, h_b) for b, h_b in removals]
@@ -310,19 +302,42 @@ def unique_contributions(
     return (values[1:] - values[0]).tolist()
 
 
-def sample_contributions(velocities: np.ndarray, blocks: list[np.ndarray]) -> list[np.ndarray]:
-    """For each block after the first, at every sample: ‖P' q̇(t)‖² − ‖P q̇(t)‖² (T,), P the projector of all
-    the blocks and P' that of all but this one — the motion only this block explains at each sample (eq. 4
-    for both sets; as :func:`unique_contributions`, without regressors and before integration). Raises
-    ``LinAlgError`` if the rows are dependent somewhere."""
-    _, removals = _removals(velocities[:, :, None], blocks)
+def sample_contributions(rows: "RowFactorisation", velocities: np.ndarray) -> list[np.ndarray]:
+    """For each block of ``rows`` after the first, at every sample: ‖P' q̇(t)‖² − ‖P q̇(t)‖² (T,), P the
+    projector of all the blocks and P' that of all but this one — the motion only this block explains at each
+    sample (eq. 4 for both sets; as :func:`unique_contributions`, without regressors and before integration)."""
+    removals = rows.removals(rows.rows @ velocities[:, :, None])
     return [np.sum(b * h_b, axis=(1, 2)) for b, h_b in removals]
+
+
+@dataclass(frozen=True)
+class RowFactorisation:
+    """The stacked rows of some blocks (Jacobians (T, k_i, nv)) scaled to unit norm (T, m, nv), with their Gram
+    matrix G (T, m, m), L⁻¹ for G = L Lᵀ, and G⁻¹ = L⁻ᵀ L⁻¹: one factorisation per sample, shared by
+    :func:`stack_fit`, :func:`unique_contributions` and :func:`sample_contributions`."""
+
+    rows: np.ndarray
+    gram: np.ndarray
+    chol_inverse: np.ndarray
+    inverse: np.ndarray
+    sizes: list[int]
+
+    @classmethod
+    def of(cls, blocks: list[np.ndarray]) -> "RowFactorisation":
+        """Factorise ``blocks``; ``LinAlgError`` if their rows are dependent somewhere (:func:`_cholesky`)."""
+        jac, gram = unit_row_gram(blocks)
+        chol_inverse = np.linalg.inv(_cholesky(gram))
+        return cls(jac, gram, chol_inverse, np.swapaxes(chol_inverse, 1, 2) @ chol_inverse, [b.shape[1] for b in blocks])
+
+    def removals(self, projected: np.ndarray) -> "_Removals":
+        """The :class:`_Removals` of the columns whose projections J C (T, m, c) are ``projected``."""
+        return _Removals(self.inverse @ projected, self.inverse, self.sizes)
 
 
 @dataclass
 class _Removals:
-    """B = G⁻¹ J C (T, m, c) and H = G⁻¹ (T, m, m) of the unit rows of ``blocks``; iterating gives, for each
-    block after the first, (B_c, H_cc⁻¹ B_c): the coefficients its removal loses."""
+    """B = G⁻¹ J C (T, m, c) and H = G⁻¹ (T, m, m); iterating gives, for each block after the first,
+    (B_c, H_cc⁻¹ B_c): the coefficients its removal loses."""
 
     beta: np.ndarray
     inverse: np.ndarray
@@ -335,12 +350,3 @@ class _Removals:
             b = self.beta[:, sl]
             yield b, np.linalg.solve(self.inverse[:, sl, sl], b)
             start += size
-
-
-def _removals(columns: np.ndarray, blocks: list[np.ndarray]) -> tuple[np.ndarray, _Removals]:
-    """J C (T, m, c) of the unit rows of ``blocks`` and their :class:`_Removals`."""
-    jac, gram = unit_row_gram(blocks)
-    _cholesky(gram)  # raises if rows are dependent somewhere
-    inverse = np.linalg.inv(gram)
-    projected = jac @ columns  # (T, m, c)
-    return projected, _Removals(inverse @ projected, inverse, [b.shape[1] for b in blocks])
