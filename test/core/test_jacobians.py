@@ -25,6 +25,16 @@ def random_configuration(robot, rng: np.random.Generator) -> np.ndarray:
     return q
 
 
+def motionless_samples(robot, rng: np.random.Generator, count: int):
+    """A :class:`Motion` of ``count`` random configurations (zero velocities): kinematics at unrelated samples."""
+    from task_recognition.motion import Motion
+
+    configurations = np.array([random_configuration(robot, rng) for _ in range(count)])
+    zeros = np.zeros(robot.nv)
+    return Motion(np.arange(count) * 0.01, np.full(count, 0.01), configurations, np.zeros((count, robot.nv)), zeros,
+                  np.zeros((robot.nv, robot.nv)), False)
+
+
 def numerical_jacobian(task, robot, q: np.ndarray, step: float = 1e-6) -> np.ndarray:
     """Central differences of e(q ⊕ δ) over the tangent space."""
     jac = np.zeros((task.dim, robot.nv))
@@ -61,16 +71,11 @@ def test_recognizer_batched_gaze_jacobian_matches_finite_differences(pool):
     """``PoolKinematics.gaze_jacobian`` (T, 2, nv), built from the camera placements and Jacobians of every
     sample for a gazed point the recognizer estimates, is ∂s/∂q of the image point at each sample (locked
     joints zeroed)."""
-    from task_recognition.motion import Motion
     from task_recognition.reverse_control.kinematics import pool_kinematics
 
-    rng = np.random.default_rng(3)
     robot = pool.robot
-    configurations = np.array([random_configuration(robot, rng) for _ in range(4)])
-    n = configurations.shape[0]
-    zeros = np.zeros(robot.nv)
-    motion = Motion(np.arange(n) * 0.01, np.full(n, 0.01), configurations, np.zeros((n, robot.nv)), zeros,
-                    np.zeros((robot.nv, robot.nv)), False)
+    motion = motionless_samples(robot, np.random.default_rng(3), 4)
+    configurations, n = motion.configurations, motion.n_samples
     gaze = next(task for task in pool.tasks if isinstance(task, GazeTask))
     kin = pool_kinematics(motion, pool)
     camera = Configuration(robot, configurations[0]).frame_placement(gaze.frame_id)
@@ -116,16 +121,11 @@ def test_pool_kinematics_stacked_jacobians_equal_each_tasks_own_jacobian(pool):
     ``compute_jacobian`` with the target held at the first sample (locked joints zeroed), support included."""
     import copy
 
-    from task_recognition.motion import Motion
     from task_recognition.reverse_control.kinematics import pool_kinematics
 
-    rng = np.random.default_rng(5)
     robot = pool.robot
-    configurations = np.array([random_configuration(robot, rng) for _ in range(5)])
-    n = configurations.shape[0]
-    zeros = np.zeros(robot.nv)
-    motion = Motion(np.arange(n) * 0.01, np.full(n, 0.01), configurations, np.zeros((n, robot.nv)), zeros,
-                    np.zeros((robot.nv, robot.nv)), False)
+    motion = motionless_samples(robot, np.random.default_rng(5), 5)
+    configurations, n = motion.configurations, motion.n_samples
     kin = pool_kinematics(motion, pool)
     first = Configuration(robot, configurations[0])
     for task in [pool.support, *pool.tasks]:
