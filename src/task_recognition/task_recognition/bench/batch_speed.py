@@ -1,25 +1,30 @@
 """``task-recognition bench batch``: wall time of ``task-recognition batch`` on N bags, 1 worker vs N workers.
 
 Records ``--bags`` simulated bags (the nine paper motions at 2, 2.5, 3, 3.5, 4 s, … in turn, 400–800 samples
-each; or all ``--duration`` long: the motion, then the robot at rest) into a temporary directory, then runs ``task-recognition batch`` on them in a fresh process — imports and cluster start included —
-with ``--jobs 1`` (in-process analysis) and with ``--jobs J`` (a local Dask cluster of J processes), and checks that both wrote the
-same rows. The CPU time of all the processes of each run (workers included) and the load average of the machine
-are reported next to the wall times: on a shared machine they say how much of the figure is the machine.
+each; or all ``--duration`` long: the motion, then the robot at rest) into a temporary directory, then runs
+``task-recognition batch`` on them in a fresh process — imports and cluster start included — with ``--jobs 1``
+(in-process analysis) and with ``--jobs J`` (a local Dask cluster of J processes), ``--repeat`` pairs in turn
+(the speed-up is the median of the pairs': on a shared machine one pair says little), and checks that both
+wrote the same rows. The CPU time of all the processes of each run (workers and forkserver included) and the load average of
+the machine are reported next to the wall times: on a shared machine they say how much of the figure is the machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import ConfigError
+from .live import cpu_seconds, process_tree
 
 DURATIONS_S = (2.0, 2.5, 3.0, 3.5, 4.0)
 
@@ -42,17 +47,32 @@ def record_bags(out: Path, count: int, durations_s: tuple[float, ...] = DURATION
 
 
 def timed_batch(bags: Path, out: Path, jobs: int) -> dict:
-    """``task-recognition batch`` in a fresh process, as a user runs it (imports and cluster start included)."""
+    """``task-recognition batch`` in a fresh process, as a user runs it (imports and cluster start included).
+
+    CPU time: of every process of the run's tree (looked for every 0.5 s), read from ``/proc`` every 0.1 s (the
+    last reading of each process counts: up to 0.1 s of a process's end can be missed). Not
+    ``getrusage(RUSAGE_CHILDREN)``: the Dask workers are children of the multiprocessing forkserver, which
+    nobody waits for.
+    """
     load_before = os.getloadavg()
-    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    code = subprocess.run([sys.executable, "-m", "task_recognition.cli", "batch", str(bags), "--out", str(out),
-                           "--jobs", str(jobs), "--quiet"], stdout=subprocess.DEVNULL).returncode
+    child = subprocess.Popen([sys.executable, "-m", "task_recognition.cli", "batch", str(bags), "--out", str(out),
+                              "--jobs", str(jobs), "--quiet"], stdout=subprocess.DEVNULL)
+    cpu: dict[int, float] = {}
+    tree: list[int] = []
+    for tick in itertools.count():
+        if child.poll() is not None:
+            break
+        if tick % 5 == 0:  # a scan of /proc costs ~5 ms: not every reading
+            tree = process_tree(child.pid)
+        for pid in tree:
+            seconds = cpu_seconds([pid])
+            if seconds > 0.0:  # 0: the process has gone
+                cpu[pid] = seconds
+        time.sleep(0.1)
     elapsed = time.perf_counter() - start
-    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
-    return {"jobs": jobs, "elapsed_s": elapsed, "cpu_s": cpu, "exit_code": code, "load_before": load_before[0],
-            "load_after": os.getloadavg()[0]}
+    return {"jobs": jobs, "elapsed_s": elapsed, "cpu_s": sum(cpu.values()), "processes": len(cpu),
+            "exit_code": child.returncode, "load_before": load_before[0], "load_after": os.getloadavg()[0]}
 
 
 def main(argv: list[str]) -> int:
@@ -61,19 +81,28 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="workers of the parallel run (default: %(default)s)")
     parser.add_argument("--duration", type=float, default=None,
                         help="length of every recording [s] (default: 2, 2.5, 3, 3.5, 4 s in turn)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="pairs of runs (1 worker, then J), alternated; the speed-up is the median of the pairs' "
+                             "(default: %(default)s)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    if args.bags < 1 or args.jobs < 2:
-        raise ConfigError("bench batch: --bags must be >= 1 and --jobs >= 2")
+    if args.bags < 1 or args.jobs < 2 or args.repeat < 1:
+        raise ConfigError("bench batch: --bags and --repeat must be >= 1 and --jobs >= 2")
+    runs, speedups, same = [], [], True
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         root = Path(tmp)
         bags = record_bags(root / "bags", args.bags, DURATIONS_S if args.duration is None else (args.duration,))
-        serial = timed_batch(root / "bags", root / "serial.csv", 1)
-        parallel = timed_batch(root / "bags", root / "parallel.csv", args.jobs)
-        same = (root / "serial.csv").read_text() == (root / "parallel.csv").read_text()
-        rows = len((root / "serial.csv").read_text().splitlines()) - 1
-    report = {"bags": len(bags), "duration_s": args.duration, "rows": rows, "identical_rows": same, "runs": [serial, parallel],
-              "speedup": serial["elapsed_s"] / parallel["elapsed_s"], "cpus": os.cpu_count()}
+        for _ in range(args.repeat):
+            serial = timed_batch(root / "bags", root / "serial.csv", 1)
+            parallel = timed_batch(root / "bags", root / "parallel.csv", args.jobs)
+            same &= (root / "serial.csv").read_text() == (root / "parallel.csv").read_text()
+            rows = len((root / "serial.csv").read_text().splitlines()) - 1
+            for path in (root / "serial.csv", root / "parallel.csv"):
+                path.unlink()
+            runs += [serial, parallel]
+            speedups.append(serial["elapsed_s"] / parallel["elapsed_s"])
+    report = {"bags": len(bags), "duration_s": args.duration, "rows": rows, "identical_rows": same, "runs": runs,
+              "speedups": speedups, "speedup": float(np.median(speedups)), "cpus": os.cpu_count()}
     if args.json:
         print(json.dumps(report, indent=1))
     else:
@@ -83,5 +112,6 @@ def main(argv: list[str]) -> int:
         for run in report["runs"]:
             label = "1 (in-process)" if run["jobs"] == 1 else f"{run['jobs']} (local Dask cluster, start included)"
             print(f"| {label} | {run['elapsed_s']:.1f} | {run['cpu_s']:.1f} | {run['load_before']:.1f} / {run['load_after']:.1f} |")
-        print(f"speed-up {report['speedup']:.2f}x on {report['cpus']} CPUs")
+        pairs = f" (median of {', '.join(f'{v:.2f}' for v in speedups)})" if len(speedups) > 1 else ""
+        print(f"speed-up {report['speedup']:.2f}x{pairs} on {report['cpus']} CPUs")
     return 0 if same else 1
