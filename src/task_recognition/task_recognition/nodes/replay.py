@@ -272,7 +272,14 @@ class ReplayNode(Node):
             if not self.values["loop"] or count == 0:
                 break
         for played in self.played.values():
-            played.publisher.wait_for_all_acked(Duration(seconds=5.0))
+            if not rclpy.ok():
+                break  # stopped (SIGINT): its context is gone, nothing is left to acknowledge
+            try:
+                played.publisher.wait_for_all_acked(Duration(seconds=5.0))
+            except Exception:  # the context was shut down during the wait (SIGINT)
+                if rclpy.ok():
+                    raise
+                break
         self.done = True
 
     def _play_once(self) -> tuple[int, float, str]:
