@@ -49,18 +49,18 @@ def wait_for_graph(subscribers: dict[str, int], timeout_s: float, processes: lis
         rclpy.try_shutdown()
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m task_recognition.demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="2b", help="sot_sim scenario (default %(default)s)")
     parser.add_argument("--timeout", type=float, default=50.0, help="give up after this long [s]")
     parser.add_argument("--no-mocap", action="store_true", help="leave out the motion-capture chain")
     parser.add_argument("--keep-logs", action="store_true", help="keep the node logs (else kept only on failure)")
-    args = parser.parse_args(argv)
+    return parser
 
-    env = ros_environment()
-    logs = Path(tempfile.mkdtemp(prefix="task_recognition_demo_"))
+
+def _processes(args: argparse.Namespace, logs: Path, recognizers: list[str]) -> tuple[list[Process], Process, Process]:
+    """(the nodes started first, the result watcher, sot_sim) of the demo's graph, logging into ``logs``."""
     mocap = not args.no_mocap
-    recognizers = ["/recognizer"] + (["/mocap/recognizer"] if mocap else [])
     watch_args = [a for name in recognizers for a in ("--recognizer", name)]
     watch_args += ["--count", str(len(recognizers)), "--timeout", str(args.timeout)]
     background = [Process("recognizer", node_command("task_recognition.nodes.recognizer"), logs / "recognizer.log")]
@@ -76,6 +76,27 @@ def main(argv: list[str] | None = None) -> int:
     watch = Process("watch", node_command("task_recognition.nodes.watch", args=tuple(watch_args)), logs / "watch.log")
     sot_sim = Process("sot_sim", node_command("sot_sim.nodes.sot_sim_node", "-p", f"scenario:={args.scenario}",
                                               "-p", f"min_subscribers:={2 if mocap else 1}"), logs / "sot_sim.log")
+    return background, watch, sot_sim
+
+
+def _relay_results(watch: Process) -> int:
+    """Print the watcher's lines until it exits (after --count results or --timeout); the results counted."""
+    results = 0
+    for line in watch.popen.stdout:
+        line = line.rstrip()
+        if line.startswith("[t="):
+            results += 1
+        print(f"  {line}", flush=True)
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    env = ros_environment()
+    logs = Path(tempfile.mkdtemp(prefix="task_recognition_demo_"))
+    mocap = not args.no_mocap
+    recognizers = ["/recognizer"] + (["/mocap/recognizer"] if mocap else [])
+    background, watch, sot_sim = _processes(args, logs, recognizers)
     processes = [*background, watch, sot_sim]
     print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, localhost discovery; node logs in {logs}")
     print("demo: sot_sim (scenario {}) -> /joint_states -> recognizer{}".format(
@@ -99,12 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         sot_sim.start(env)
         if watch.popen is None or watch.popen.stdout is None:
             return 1
-        results = 0
-        for line in watch.popen.stdout:  # the watcher exits after --count results or --timeout
-            line = line.rstrip()
-            if line.startswith("[t="):
-                results += 1
-            print(f"  {line}", flush=True)
+        results = _relay_results(watch)
         code = watch.popen.wait()
         ok = code == 0 and results == len(recognizers)
         elapsed = time.monotonic() - started

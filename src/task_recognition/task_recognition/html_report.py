@@ -217,6 +217,23 @@ def render_report(
     title: str = "",
 ) -> str:
     """The HTML page (a string) of ``result`` recognised on ``trajectory`` with ``pool``."""
+    scene_json, duration, camera_target = _scene(trajectory, result, pool)
+    title = title or trajectory.source
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>Task recognition: {html.escape(title)}</title>
+<style>{CSS}</style></head>
+<body>{_body(result, pool, truth, title, duration)}
+<script>{_viewer_script()}</script>
+<script>const SCENE = {scene_json};
+const DURATION = {duration:.6f};
+const CAMERA_TARGET = {json.dumps([float(x) for x in camera_target])};
+{SCRIPT}</script>
+</body></html>
+"""
+
+
+def _scene(trajectory: JointTrajectory, result: RecognitionResult, pool: TaskPool) -> tuple[str, float, np.ndarray]:
+    """The recorded 3D scene (JSON of base64 meshcat commands), its duration [s] and the camera target."""
     robot = pool.robot
     qs = to_configurations(trajectory, robot, pool.support.frame_id)
     times = trajectory.times_s - trajectory.times_s[0]
@@ -226,8 +243,11 @@ def render_report(
     camera_target, camera_distance = _framing(confs[0], tracks)
     commands = record_scene(robot, times[frames], qs[frames], tracks, camera_target, camera_distance)
     scene_json = json.dumps([base64.b64encode(c).decode("ascii") for c in commands])
-    duration = float(times[frames][-1])
+    return scene_json, float(times[frames][-1]), camera_target
 
+
+def _body(result: RecognitionResult, pool: TaskPool, truth: dict | None, title: str, duration: float) -> str:
+    """The page's body: the 3D pane with its legend and controls, the verdict, tables and figures."""
     colours = task_colours(pool.names)
     detected = {t.name for t in result.tasks}
     legend = "".join(
@@ -251,8 +271,7 @@ def render_report(
         f"<p>regularisation accounted for: <code>{html.escape(json.dumps(result.regularisation))}</code></p>" if result.regularisation else ""
     )
     residuals = ", ".join(f"{r:.3g}" for r in result.residual_norms)
-    title = title or trajectory.source
-    body = f"""
+    return f"""
 <div id="left">
   <div id="meshcat-pane"></div>
   <div id="legend">{legend}</div>
@@ -276,17 +295,6 @@ def render_report(
   objects. Targets: spheres (grab, CoM, gazed point), axes (screw, head, chest, two feet), the gaze ray, the
   support foot (nominal outline).</small></p>
 </div>"""
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>Task recognition: {html.escape(title)}</title>
-<style>{CSS}</style></head>
-<body>{body}
-<script>{_viewer_script()}</script>
-<script>const SCENE = {scene_json};
-const DURATION = {duration:.6f};
-const CAMERA_TARGET = {json.dumps([float(x) for x in camera_target])};
-{SCRIPT}</script>
-</body></html>
-"""
 
 
 def write_report(path: Path, trajectory: JointTrajectory, result: RecognitionResult, pool: TaskPool, truth: dict | None = None, title: str = "") -> int:
