@@ -40,3 +40,20 @@ def test_report_summarises_per_motion_measurements_over_the_scored_motions(pool)
     section = report_sections(cases, ["robust"], pool)[0]
     assert section["measurements"] == {"rms": {"median": 2.0, "max": 6.0}}
     assert "measured on the scored motions (median / max): rms 2 / 6" in format_report({"sections": [section], "elapsed_s": 0.0})
+
+
+def test_servo_tracked_motion_is_recognised_by_separation_and_flagged_unexplained(pool):
+    """Motion 2a tracked by the nominal servos: the true tasks leave ~1 % of the motion unexplained (servo lag,
+    rocking), far above the noise floor, and spurious tasks absorb most of it. The robust method still returns
+    the true set — chosen as the one that stands furthest above its residual — but never as explained, and it
+    says how far it stands above it (the separation)."""
+    from task_recognition.reverse_control import recognize
+
+    family = load_family("physics-nominal")
+    spec = next(s for s in family.specs(0, 0) if s.params["scenario"] == "2a")
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(t.name for t in result.tasks) == sorted(motion.truth)
+    assert not result.explained and result.final_residual > 1e-3 * result.motion_norm
+    warning = next(w for w in result.warnings if "separation" in w)
+    assert "left unexplained" in warning and "undecided" not in warning

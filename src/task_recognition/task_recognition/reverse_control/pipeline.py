@@ -24,6 +24,7 @@ from .problem import SelectionProblem
 from .regularisation import regularisation_columns
 from .report import report
 from .robust import select_robust
+from .separation import MIN_SEPARATION, Separation
 from .switches import switch_indices
 
 SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples of noisy data (speed)
@@ -92,12 +93,14 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         coarse_motion, coarse_kin, options.epsilon, None if reg is None else reg.every(step),
         None if change is None else change[::step],  # δ of the recorded samples, integrated on the coarse ones
     )
-    chosen, coarse_candidates = select(method, coarse, pool)
+    chosen, coarse_candidates, separation = select(method, coarse, pool)
+    if separation is not None:
+        warnings.append(separation_warning(separation))
     kin = pool_kinematics(motion, pool, chosen)  # the support and the selected tasks only, on every sample
     if mask is not None:
         kin = masked_kinematics(kin, mask)
     candidates = build_candidates(kin, motion, {n: p for n, p in coarse_candidates.gaze_points.items() if n in chosen})
-    if options.switches:
+    if options.switches and separation is None:  # a switch is found on the residual's floor: none here
         local = SelectionProblem(motion, kin, options.epsilon)  # per-sample residuals (no global regressors)
         indices = switch_indices(local, candidates, chosen)
         if indices:
@@ -131,11 +134,20 @@ def _skipped(relative: np.ndarray, skip_ms: float) -> int:
     return int(np.count_nonzero(relative < skip_ms / 1000.0 - 1e-12))
 
 
-def select(method: Method, problem: SelectionProblem, pool: TaskPool) -> tuple[list[str], Candidates]:
-    """The tasks ``method`` selects (in order) and the candidates it ends with (their gazed points)."""
+def separation_warning(separation: Separation) -> str:
+    """The warning of a set chosen by separation (the motion is not explained to its noise floor)."""
+    share = f"{100 * separation.residual_share:.2g} % of the motion is left unexplained (model error above the noise floor)"
+    if separation.ratio < MIN_SEPARATION:
+        return f"{share}; no set of tasks stands clearly above it (separation {separation.ratio:.1f} < {MIN_SEPARATION:g}): the tasks are undecided"
+    return f"{share}; the tasks were chosen as the set that stands furthest above it (separation {separation.ratio:.1f})"
+
+
+def select(method: Method, problem: SelectionProblem, pool: TaskPool) -> tuple[list[str], Candidates, Separation | None]:
+    """The tasks ``method`` selects (in order), the candidates it ends with (their gazed points), and the
+    separation of the set when the robust method chose it above the noise floor (:mod:`.separation`)."""
     kin, motion = problem.kin, problem.motion
     gaze_points = {name: estimate_gaze_point(kin, name, motion) for name, t in kin.tasks.items() if isinstance(t, GazeTask)}
     candidates = build_candidates(kin, motion, gaze_points)
     if method is Method.PAPER:
-        return select_paper(problem, candidates), candidates
+        return select_paper(problem, candidates), candidates, None
     return select_robust(problem, pool, candidates)

@@ -9,6 +9,8 @@ not change the motion cannot be known from it); then substitution of a task by a
 ``right_screw`` → ``right_grab``) when the smaller one explains the motion as well; repeated to a fixed point.
 Whenever a gaze task enters a set, its gazed point is refined for that set (:func:`refine_gaze_point`): every
 step takes the :class:`Candidates` it works on and returns the ones it leaves, refined points included.
+When that fixed point does not explain the motion to its noise floor (structured model error: servo lag,
+compliant feet), the set is chosen by separation instead (:mod:`.separation`).
 """
 
 from __future__ import annotations
@@ -18,13 +20,28 @@ from .candidates import Candidates
 from .gaze_point import refine_gaze_point
 from .problem import SelectionProblem
 from .row_space import RowSpace
+from .separation import Separation, select_by_separation
 
 
-def select_robust(problem: SelectionProblem, pool: TaskPool, candidates: Candidates) -> tuple[list[str], Candidates]:
-    """Forward selection by explained motion, then backward pruning and substitution, repeated to a fixed point.
+def select_robust(
+    problem: SelectionProblem, pool: TaskPool, candidates: Candidates
+) -> tuple[list[str], Candidates, Separation | None]:
+    """Forward selection by explained motion, then backward pruning and substitution, repeated to a fixed point;
+    if that leaves the motion above its noise floor, the set of largest separation (:mod:`.separation`).
 
-    Returns the selected names (in selection order) and the candidates with the gazed points refined on the way.
+    Returns the selected names (in selection order), the candidates with the gazed points refined on the way,
+    and the separation (None when the motion is explained to its noise floor).
     """
+    chosen, candidates = fixed_point(problem, pool, candidates)
+    space = problem.space_of(candidates, chosen)
+    if not chosen or space.residual_norm() <= problem.noise.epsilon(space):
+        return chosen, candidates, None
+    separation = select_by_separation(problem, pool, candidates, chosen)
+    return separation.names, separation.candidates, separation
+
+
+def fixed_point(problem: SelectionProblem, pool: TaskPool, candidates: Candidates) -> tuple[list[str], Candidates]:
+    """Forward selection, then pruning and substitution, repeated to a fixed point (or a cycle)."""
     chosen: list[str] = []
     seen: set[frozenset[str]] = set()
     while True:

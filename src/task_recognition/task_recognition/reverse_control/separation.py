@@ -1,0 +1,100 @@
+"""Selection when the motion is not explained to its noise floor: structured model error (physics, real robots).
+
+A robot that tracks its stack through servos, on compliant feet, does not move exactly in the row space of its
+active tasks (eq. 3): servo lag, the start-up transient (the reference starts at full speed, the robot from
+rest) and the body rocking on its soles leave 0.1–4 % of ∫‖q̇‖² dt outside it. That residual is structured, not
+white: spurious tasks (``head``, ``chest``, the orientation rows of ``*_screw``) each absorb a large *share* of
+it, so neither the noise floor nor a share test (F, BIC) can tell them from true tasks, and forward selection
+ends with every pool task in. What does separate them is size (measured on seed 0 and in
+``/work/shared/findings.md``): the weakest true task explains ~10–100× more motion on its own than any spurious
+one can still take from the true set's residual.
+
+So, from the forward / pruning answer (which spans nearly every joint direction), a backward path: each step
+makes the cheapest simplification of the explanation — drop a task, or replace it by a pool task it subsumes
+(``right_screw`` → ``right_grab``, ``head`` → ``gaze``) — with gazed points refined for the new set. Each set S
+on the path has a separation
+
+    ρ(S) = min over simplifications of S of their cost ΔR / max(R(S), ε(S))
+
+(R the residual ∫‖P q̇‖² dt, ε the noise floor): how far the weakest piece of the explanation stands above
+everything the explanation leaves unexplained (which bounds what any excluded task could still explain). The
+selection is the set of largest ρ. A set that holds every pool task or one subsuming it cannot be tested
+against any excluded explanation and is not chosen this way (only the noise floor can accept it). The result
+is never reported as explained (its residual is above ε), and the separation is reported with it; below
+:data:`MIN_SEPARATION` the set is reported as undecided.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..pool import TaskPool
+from .candidates import Candidates
+from .problem import SelectionProblem
+from .row_space import RowSpace
+
+MIN_SEPARATION = 3.0  # below this ρ the chosen set is reported as not told apart from model error
+
+
+@dataclass(frozen=True)
+class Separation:
+    """The set chosen by separation, with its ρ and the share of the motion it leaves unexplained."""
+
+    names: list[str]
+    candidates: Candidates
+    ratio: float
+    residual_share: float
+
+
+def refined_space(problem: SelectionProblem, candidates: Candidates, names: list[str]) -> tuple[Candidates, RowSpace]:
+    """Row space of ``names`` with the gazed point of each gaze task among them refined for this set."""
+    from .robust import space_with  # robust imports this module
+
+    space = problem.space_of(candidates, names)
+    for name in names:
+        if name in candidates.gaze_points:
+            candidates, space = space_with(problem, candidates, names, name)
+    return candidates, space
+
+
+def simplifications(
+    problem: SelectionProblem, pool: TaskPool, candidates: Candidates, names: list[str], residual: float
+) -> list[tuple[float, list[str], Candidates, RowSpace]]:
+    """Every set one step simpler than ``names``: one task dropped, or replaced by a pool task it subsumes; with
+    its cost (the residual it adds), candidates (gazed points refined for it) and row space."""
+    out = []
+    for name in names:
+        options = [[n for n in names if n != name]]
+        options += [[smaller if n == name else n for n in names] for smaller in pool.subsumed_by(name)
+                    if smaller not in names and smaller in candidates]
+        for simpler in options:
+            refined, space = refined_space(problem, candidates, simpler)
+            out.append((space.residual_norm() - residual, simpler, refined, space))
+    return out
+
+
+def covers_pool(pool: TaskPool, candidates: Candidates, names: list[str]) -> bool:
+    """Whether every candidate is in ``names`` or subsumed by one of them (nothing left outside to test with)."""
+    covered = set(names).union(*(pool.subsumed_by(n) for n in names)) if names else set()
+    return all(n in covered for n in candidates)
+
+
+def select_by_separation(
+    problem: SelectionProblem, pool: TaskPool, candidates: Candidates, chosen: list[str]
+) -> Separation:
+    """The set of largest separation ρ on the backward path from ``chosen`` (see the module docstring)."""
+    start, names = candidates, list(chosen)
+    candidates, space = refined_space(problem, candidates, names)
+    best: Separation | None = None
+    while names:
+        residual = space.residual_norm()
+        steps = simplifications(problem, pool, candidates, names, residual)
+        cost, simpler, simpler_candidates, simpler_space = min(steps, key=lambda s: s[0])
+        ratio = max(cost, 0.0) / max(residual, problem.noise.epsilon(space), 1e-300)
+        if not covers_pool(pool, candidates, names) and (best is None or ratio > best.ratio):
+            best = Separation(list(names), candidates, ratio, residual / problem.motion_norm)
+        names, candidates, space = simpler, simpler_candidates, simpler_space
+    if best is None:  # nothing on the path could be tested: keep the forward answer, undecided
+        first, space = refined_space(problem, start, list(chosen))
+        return Separation(list(chosen), first, 0.0, space.residual_norm() / problem.motion_norm)
+    return best
