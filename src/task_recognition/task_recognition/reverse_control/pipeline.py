@@ -100,12 +100,13 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     if mask is not None:
         kin = masked_kinematics(kin, mask)
     candidates = build_candidates(kin, motion, {n: p for n, p in coarse_candidates.gaze_points.items() if n in chosen})
+    local = None
     if options.switches and separation is None:  # a switch is found on the residual's floor: none here
         local = SelectionProblem(motion, kin, options.epsilon)  # per-sample residuals (no global regressors)
         indices = switch_indices(local, candidates, chosen)
         if indices:
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
-    full = SelectionProblem(motion, kin, options.epsilon, reg, change, shares_rows_with=local if options.switches else None)
+    full = SelectionProblem(motion, kin, options.epsilon, reg, change, shares_rows_with=local)
     result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates)
     result.warnings[:0] = warnings
     return result
