@@ -115,22 +115,36 @@ class RowSpace:
 
     def _set_columns(self, columns: np.ndarray) -> None:
         self.columns = columns
-        self.moments = weighted_moments(self.weights, columns, columns)
-        self._norm, self._coefficients = regularised_residual(self.moments, self.upper)
+        self._moments: np.ndarray | None = None  # the moments and the fit are computed on first use
+
+    def _fit(self) -> None:
+        """The moments of the columns and the regularised residual (on first use: not every row space of a
+        chain is asked for its residual)."""
+        if self._moments is None:
+            self._moments = weighted_moments(self.weights, self.columns, self.columns)
+            self._norm, self._coefficients = regularised_residual(self._moments, self.upper)
+
+    @property
+    def moments(self) -> np.ndarray:
+        """∫ [P q̇, P D]ᵀ [P q̇, P D] dt (1+m, 1+m)."""
+        self._fit()
+        return self._moments
 
     @property
     def residual(self) -> np.ndarray:
         """P (q̇ − D c) (T, nv) with the best bounded c (:meth:`coefficients`)."""
         if self.columns.shape[2] == 1:
             return self.columns[:, :, 0]
-        return self.columns[:, :, 0] - self.columns[:, :, 1:] @ self._coefficients
+        return self.columns[:, :, 0] - self.columns[:, :, 1:] @ self.coefficients()
 
     def coefficients(self) -> np.ndarray:
         """The regularisation's fitted coefficients c (m,)."""
+        self._fit()
         return self._coefficients
 
     def residual_norm(self) -> float:
         """∫‖P (q̇ − D c)‖² dt (∫‖P q̇‖² dt without regularisation)."""
+        self._fit()
         return self._norm
 
     def _new_directions(self, jacobian: np.ndarray) -> np.ndarray:
@@ -180,7 +194,7 @@ class RowSpace:
             c = a.shape[3]
             weighted = (a * self.weights[None, :, None, None]).reshape(len(indices), -1, c)
             moments[indices] = self.moments - np.swapaxes(weighted, 1, 2) @ coords.reshape(len(indices), -1, c)
-        return self._norm - regularised_residuals(moments, self.upper)[0]
+        return self.residual_norm() - regularised_residuals(moments, self.upper)[0]
 
     def added(self, jacobian: np.ndarray) -> "RowSpace":
         """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
