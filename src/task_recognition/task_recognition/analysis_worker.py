@@ -8,6 +8,7 @@ it (:func:`analyze`); it ignores Ctrl-C, which the node handles (it shuts the wo
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -23,10 +24,19 @@ from .trajectory import JointTrajectory
 _POOL: TaskPool | None = None
 
 
+ANALYSIS_NICENESS = 10  # added to the worker's nice value: the node's intake comes first when CPU is short
+
+
 def load(pool_path: str) -> None:
-    """Initializer of the worker process: load the pool; leave Ctrl-C to the parent."""
+    """Initializer of the worker process: lower its priority, load the pool; leave Ctrl-C to the parent.
+
+    A separate process frees the intake from the interpreter lock, not from the CPU: when the machine is short
+    of cores, an analysis at the node's priority takes half of what the node gets, and a 1 kHz stream then
+    backs up in the middleware and loses samples. At nice +10 the analysis gets what the intake leaves.
+    """
     global _POOL
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.nice(ANALYSIS_NICENESS)
     _POOL = load_pool(Path(pool_path))
 
 
