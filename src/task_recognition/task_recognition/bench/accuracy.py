@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import pickle
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -30,7 +33,7 @@ from ..pool import TaskPool, load_pool
 from ..progress import set_quiet
 from ..results import Method, RecognitionResult
 from ..reverse_control import RecognitionOptions, recognize
-from .families import FAMILIES, SWITCH_TOLERANCE_S, MotionSpec, load_family
+from .families import FAMILIES, SWITCH_TOLERANCE_S, BenchMotion, MotionSpec, load_family
 
 DEFAULT_FAMILIES = ("paper", "random")
 
@@ -52,15 +55,16 @@ class Case:
     info: dict[str, float] = field(default_factory=dict)
 
 
-def evaluate(spec: MotionSpec, methods: tuple[str, ...], pool_file: str) -> Case:
-    """Build the motion of ``spec`` and recognise it with every method (runs in a worker).
+def evaluate(spec: MotionSpec, methods: tuple[str, ...], pool_file: str, cache: str | None = None) -> Case:
+    """Build the motion of ``spec`` (or read it from ``cache``) and recognise it with every method (runs in a
+    worker).
 
     Each spec gets a freshly loaded pool, so no task state is carried from one motion to the next whatever the
     order in which a worker receives them. The fits kept for plots are dropped from the results sent back.
     """
     pool = load_pool(pool_file)
     family = load_family(spec.family)
-    motion = family.build(spec, pool)
+    motion = cached_motion(spec, family, pool, cache)
     case = Case(motion.name, list(motion.truth), dict(motion.truth_gains), dict(motion.truth_targets),
                 family=spec.family, section=spec.params.get("section", family.description), excluded=motion.excluded,
                 switch_times_s=list(motion.switch_times_s), truth_segments=[list(s) for s in motion.truth_segments],
@@ -71,6 +75,25 @@ def evaluate(spec: MotionSpec, methods: tuple[str, ...], pool_file: str) -> Case
             result.first_iteration_fits = []
             case.found[method] = result
     return case
+
+
+def cached_motion(spec: MotionSpec, family, pool: TaskPool, cache: str | None) -> BenchMotion:
+    """The motion of ``spec``: built, or read from the directory ``cache`` where a previous run left it (one
+    pickle per family, seed and motion: the cache knows nothing of the generators' code — clear it when
+    ``sot_sim`` changes)."""
+    if cache is None:
+        return family.build(spec, pool)
+    path = Path(cache) / f"{spec.name.replace(' ', '_')}_s{spec.seed}.pkl"
+    if path.exists():
+        with path.open("rb") as f:
+            return pickle.load(f)
+    motion = family.build(spec, pool)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(f".{os.getpid()}.tmp")
+    with partial.open("wb") as f:
+        pickle.dump(motion, f)
+    partial.replace(path)  # atomic: a parallel worker never reads half a file
+    return motion
 
 
 def switches_found(cases: list[Case], method: str, tolerance_s: float = SWITCH_TOLERANCE_S) -> dict:
@@ -105,6 +128,9 @@ def target_errors(kind: str, truth: list[float], found: list[float]) -> tuple[fl
 def summarise(cases: list[Case], method: Method, pool: TaskPool) -> dict:
     """Accuracy figures of one method over ``cases``."""
     exact = sum(sorted(c.found[method.value].names) == sorted(c.truth) for c in cases)
+    # never confidently wrong: a wrong set must come with explained = false
+    wrong_explained = sum(sorted(c.found[method.value].names) != sorted(c.truth) and c.found[method.value].explained
+                          for c in cases)
     per_task = {}
     for name in pool.names:
         tp = sum(name in c.truth and name in c.found[method.value].names for c in cases)
@@ -137,16 +163,27 @@ def summarise(cases: list[Case], method: Method, pool: TaskPool) -> dict:
         "cases": len(cases),
         "exact": exact,
         "exact_rate": exact / len(cases) if cases else None,
+        "wrong_explained": wrong_explained,
         "per_task": per_task,
         "gain_rel_error_pct": stats(gain_err, 100.0),
         "gains_within_2pct": (float(np.mean(np.asarray(gain_err) <= 0.02)) if gain_err else None),
         "target_position_error_mm": stats(pos_err, 1000.0),
         "target_orientation_error_deg": stats(rot_err, 180.0 / np.pi),
-        "failures": [
-            {"case": c.name, "truth": sorted(c.truth), "found": sorted(c.found[method.value].names)}
-            for c in cases
-            if sorted(c.found[method.value].names) != sorted(c.truth)
-        ][:20],
+        "failures": [_failure(c, c.found[method.value]) for c in cases
+                     if sorted(c.found[method.value].names) != sorted(c.truth)][:20],
+    }
+
+
+def _failure(case: Case, result: RecognitionResult) -> dict:
+    """What a wrong answer looked like: the spurious tasks with the share each alone explains, the missed
+    tasks, the verdict and the floor (ε as a share of ∫‖q̇‖² dt)."""
+    norm = result.motion_norm if result.motion_norm > 0.0 else 1.0
+    return {
+        "case": case.name, "truth": sorted(case.truth), "found": sorted(result.names),
+        "spurious": {t.name: t.share for t in result.tasks if t.name not in case.truth},
+        "missed": sorted(set(case.truth) - set(result.names)),
+        "explained": result.explained, "unexplained_share": result.unexplained_share,
+        "epsilon_share": result.epsilon / norm,
     }
 
 
@@ -164,14 +201,14 @@ def _format_section(section: dict) -> list[str]:
     scored = section["motions"] - len(section["excluded"])
     lines.append(f"## {section['section']} ({scored} motions)")
     if methods:
-        lines.append("| method | exact sets | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
-        lines.append("|---|---|---|---|---|---|")
+        lines.append("| method | exact sets | wrong but explained | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
+        lines.append("|---|---|---|---|---|---|---|")
         for method, s in methods.items():
             g, p, r = s["gain_rel_error_pct"], s["target_position_error_mm"], s["target_orientation_error_deg"]
             fmt = lambda d, k: f"{d[k]:.3g}" if d.get("n") else "–"  # noqa: E731
             within = f"{100 * s['gains_within_2pct']:.1f} %" if s["gains_within_2pct"] is not None else "–"
             lines.append(
-                f"| {method} | {s['exact']}/{s['cases']} ({100 * s['exact_rate']:.1f} %) | {fmt(g, 'median')} / {fmt(g, 'p95')} / {fmt(g, 'max')} | {within} "
+                f"| {method} | {s['exact']}/{s['cases']} ({100 * s['exact_rate']:.1f} %) | {s['wrong_explained']} | {fmt(g, 'median')} / {fmt(g, 'p95')} / {fmt(g, 'max')} | {within} "
                 f"| {fmt(p, 'median')} / {fmt(p, 'max')} | {fmt(r, 'median')} / {fmt(r, 'max')} |"
             )
         lines.append("")
@@ -241,6 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--methods", default="robust,paper", help="comma-separated (default: %(default)s)")
     parser.add_argument("--jobs", type=int, default=None, help="Dask worker processes (default: the CPU cores; 1: in this process)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (e.g. tcp://host:8786)")
+    parser.add_argument("--cache", default=None, metavar="DIR",
+                        help="keep the generated motions in DIR and reuse them in later runs (clear it when sot_sim changes)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true")
     return parser
@@ -266,7 +305,7 @@ def main(argv: list[str]) -> int:
     start = time.perf_counter()
     pool_file = str(config_file("task_pool.yaml"))
     specs = [spec for family in families for spec in family.specs(args.count, args.seed)]
-    cases = list(run_all(evaluate, specs, tuple(methods), pool_file, jobs=args.jobs or default_jobs(),
+    cases = list(run_all(evaluate, specs, tuple(methods), pool_file, args.cache, jobs=args.jobs or default_jobs(),
                          scheduler=args.scheduler, desc="bench accuracy"))
     report = {"families": names, "sections": report_sections(cases, methods, load_pool(pool_file)),
               "elapsed_s": time.perf_counter() - start}
