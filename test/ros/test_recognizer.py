@@ -31,9 +31,11 @@ def test_sot_sim_to_recognizer_gives_the_scenario_task_set_and_a_late_subscriber
         ros.subscribe(DiagnosticArray, "/recognizer/detected_tasks", _qos())
         ros.subscribe(String, "/recognizer/report", _qos())
         ros.subscribe(String, "/ground_truth", _qos())
+        ros.subscribe(DiagnosticArray, "/recognizer/segments", 10)
         with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2b", *FAST_SIM])):
             arrived = ros.spin_until(lambda: ros.messages["/recognizer/detected_tasks"] and
-                                     ros.messages["/recognizer/report"] and ros.messages["/ground_truth"], 25.0)
+                                     ros.messages["/recognizer/report"] and ros.messages["/ground_truth"] and
+                                     ros.messages["/recognizer/segments"], 25.0)
         log = (tmp_path / "recognizer.log").read_text()
         assert arrived, f"no result; recognizer log:\n{log[-1500:]}"
         truth = json.loads(ros.messages["/ground_truth"][-1].data)
@@ -50,6 +52,12 @@ def test_sot_sim_to_recognizer_gives_the_scenario_task_set_and_a_late_subscriber
         assert [task["name"] for task in report["tasks"]] == [
             s.name for s in sorted(result.status, key=lambda s: int(status_values(s)["order"]))]
         assert report["segment"]["samples"] >= 100 and report["segment"]["end_reason"] in ("settled", "stream_stopped")
+
+        segment = ros.messages["/recognizer/segments"][-1]  # one constant stack: one message, its set first
+        head = segment.status[0]
+        assert head.name == "segment" and status_values(head)["index"] == "1" == status_values(head)["count"]
+        assert [s.name for s in segment.status[1:]] == names
+        assert (segment.header.stamp.sec, segment.header.stamp.nanosec) == (result.header.stamp.sec, result.header.stamp.nanosec)
 
         late = []
         ros.node.create_subscription(DiagnosticArray, "/recognizer/detected_tasks", late.append, _qos())

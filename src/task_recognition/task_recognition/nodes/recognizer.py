@@ -13,6 +13,12 @@ Outputs (results reliable + transient_local):
   motion's last sample; level WARN when the result is flagged (not explained by the pool, or warnings);
 * ``~/report`` (``std_msgs/String``): the JSON report of ``task-recognition analyze --json`` plus the segment
   and the stream's counters;
+* ``~/segments`` (``diagnostic_msgs/DiagnosticArray``, reliable, depth :data:`SEGMENT_QUEUE_DEPTH`): one
+  message per constant stack, in time order, as each analysis finds them (a motion without stack switches is one
+  stack): a first status ``segment`` (values ``index``, ``count``, ``start_s``, ``end_s`` in seconds from the
+  motion's first sample, ``start_stamp_s``, ``end_stamp_s``, ``explained``), then one status per task of that
+  stack as on ``~/detected_tasks``; header stamp = the stack's last sample. A stack is known once the motion that
+  contains it has ended and been analysed (the switches are found on the whole motion), not before;
 * ``~/markers`` (``visualization_msgs/MarkerArray``, frame ``markers_frame``): the detected targets drawn at
   the motion's last sample (:mod:`task_recognition.nodes.markers`), replacing the previous result's;
 * ``/diagnostics`` (``DiagnosticArray``): WARN for each refused motion (too short, start missed, joints the
@@ -31,7 +37,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -45,7 +51,7 @@ from ..messages import pose_to_xyzquat, stamp_to_ns
 from ..pool import load_pool
 from .. import analysis_worker
 from ..reverse_control import RecognitionOptions
-from ..results import Method, RecognitionResult
+from ..results import Method, RecognitionResult, SegmentResult
 from ..robot import RobotModel
 from ..segmentation import SegmentationParams
 from ..stream import MotionReady, MotionRefused, Notice, StreamParams, StreamSession
@@ -61,6 +67,7 @@ SUMMARY = ("Recognises the tasks of each motion on `joint_states` by reverse con
 LOG_THROTTLE_S = 5.0  # a repeated warning of one kind is logged at most this often
 POLL_PERIOD_S = 0.05  # stream session timer (timeouts, held samples)
 STATS_PERIOD_S = 1.0  # stream counters on /diagnostics
+SEGMENT_QUEUE_DEPTH = 100  # ~/segments messages kept for a slow subscriber
 
 SPECS = [
     ParamSpec("pool_file", str, "task pool YAML; a relative path is looked up in the current directory, then in "
@@ -149,6 +156,7 @@ class RecognizerNode(Node):
         self.create_subscription(JointState, "joint_states", self._on_joint_state, qos)
         self.detected_pub = self.create_publisher(DiagnosticArray, "~/detected_tasks", LATCHED_QOS)
         self.report_pub = self.create_publisher(String, "~/report", LATCHED_QOS)
+        self.segments_pub = self.create_publisher(DiagnosticArray, "~/segments", SEGMENT_QUEUE_DEPTH)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.markers_pub = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
         self.create_service(Trigger, "~/analyze", self._on_analyze)
@@ -256,6 +264,9 @@ class RecognizerNode(Node):
                       analysis_time_s=analysis_time_s, analysis=self.analyses, analysed_every=step,
                       stream=self.session.stats.as_dict())
         self.report_pub.publish(String(data=json.dumps(report)))
+        for array in segment_arrays(result, float(motion.segment.trajectory.times_s[0]), self.get_fully_qualified_name(),
+                                    motion.end_ns):
+            self.segments_pub.publish(array)
         try:  # the detected targets drawn for RViz / Foxglove, replacing the previous result's
             self.markers_pub.publish(result_marker_array(result, self.pool, motion.segment.trajectory,
                                                          self.values["markers_frame"], stamp))
@@ -304,6 +315,32 @@ class RecognizerNode(Node):
     def close(self) -> None:
         self._publisher.shutdown(wait=False, cancel_futures=True)
         self._worker.shutdown(wait=False, cancel_futures=True)
+
+
+def segment_arrays(result: RecognitionResult, first_stamp_s: float, hardware_id: str,
+                   last_ns: int | None = None) -> list[DiagnosticArray]:
+    """The ``~/segments`` messages of ``result`` (one per constant stack, see the module docstring) for a motion
+    whose first sample is stamped ``first_stamp_s`` [s] and last ``last_ns`` (the last stack's stamp, if known)."""
+    segments = result.segments or [SegmentResult(0.0, result.duration_s, result)]
+    arrays = []
+    for index, segment in enumerate(segments, start=1):
+        end_ns = int(round((first_stamp_s + segment.end_s) * 1e9))
+        if index == len(segments) and last_ns is not None:
+            end_ns = last_ns
+        array = result_to_diagnostics(segment.result, ns_to_stamp(end_ns), hardware_id)
+        flagged = result_flagged(segment.result)
+        head = DiagnosticStatus(level=WARN if flagged else OK, name="segment", hardware_id=hardware_id,
+                                message=f"stack {index} of {len(segments)}: {segment.start_s:.3f}-{segment.end_s:.3f} s, "
+                                        f"{', '.join(segment.result.names) or 'no task'}"
+                                        + (f" [{result_caveat(segment.result)}]" if flagged else ""))
+        head.values = [KeyValue(key=key, value=value) for key, value in (
+            ("index", str(index)), ("count", str(len(segments))),
+            ("start_s", repr(segment.start_s)), ("end_s", repr(segment.end_s)),
+            ("start_stamp_s", repr(first_stamp_s + segment.start_s)), ("end_stamp_s", repr(first_stamp_s + segment.end_s)),
+            ("explained", "true" if segment.result.explained else "false"))]
+        array.status.insert(0, head)
+        arrays.append(array)
+    return arrays
 
 
 def _describe(motion: MotionReady) -> str:
