@@ -23,7 +23,11 @@ from .errors import TrajectoryError
 from .robot import RobotModel
 from .trajectory import JointTrajectory, to_configurations
 
-NOISELESS_SIGMA_RAD = 1e-7  # below this estimated position noise, data are treated as exact
+NOISELESS_SIGMA_RAD = 1e-7  # below this estimated position noise (quiet_sigma), data are treated as exact
+QUARTILE_OF_ABS_NORMAL = 0.3186  # first quartile of |x| for x ~ N(0, 1)
+GRID_TOLERANCE = 1e-6  # relative to the count: position steps this close to whole counts are on the grid
+MIN_GRID_STEPS = 3  # a grid is only read from a joint that changed count at least this often
+MIN_QUANTUM_RAD = 1e-9  # a smaller "count" is round-off (an encoder of 2^32 counts/rev has 1.5e-9 rad)
 NOISE_WINDOW = 11  # samples of the local polynomial fit used to estimate the position noise
 NOISE_ORDER = 5  # its order: a cubic reads the curvature of short exact motions (33–140 samples) as noise
 SMOOTHING_WINDOWS_S = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)  # candidate Savitzky–Golay windows [s]
@@ -43,6 +47,7 @@ class Motion:
         velocity_noise: estimated standard deviation of each velocity coordinate (nv,) [rad/s, m/s].
         velocity_noise_cov: estimated covariance of the velocity noise (nv, nv).
         smoothed: whether Savitzky–Golay smoothing was used (noisy data).
+        smoothing_window: its window [samples] (0 for exact data).
     """
 
     times_s: np.ndarray
@@ -52,6 +57,7 @@ class Motion:
     velocity_noise: np.ndarray
     velocity_noise_cov: np.ndarray
     smoothed: bool
+    smoothing_window: int = 0
 
     @property
     def n_samples(self) -> int:
@@ -74,6 +80,7 @@ class Motion:
             self.velocity_noise,
             self.velocity_noise_cov,
             self.smoothed,
+            self.smoothing_window,
         )
 
     def motion_norm(self) -> float:
@@ -91,6 +98,7 @@ class PositionNoise:
 
     sigma: np.ndarray
     cov: np.ndarray
+    quiet_sigma: np.ndarray | None = None  # (n,) σ read from the quietest quarter of the residuals (exactness test)
 
 
 def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
@@ -98,7 +106,10 @@ def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
 
     The residual of a Savitzky–Golay smoother with centre coefficient h₀ has variance σ² (1 − h₀) for white
     noise. σ uses a median-absolute-deviation estimate (robust to the motion's own curvature); the covariance
-    keeps the correlations (IK spreads a body's measurement error over several joints).
+    keeps the correlations (IK spreads a body's measurement error over several joints). ``quiet_sigma`` reads σ
+    from the first quartile of |residual| instead (0.3186 σ for white noise): it decides whether the data are
+    exact, and stays at round-off for exact motions whose velocity has kinks on up to three quarters of the
+    samples (joints held at velocity bounds that start and stop binding), where the median does not.
     """
     n = xi.shape[1]
     if xi.shape[0] < 3 * NOISE_WINDOW:
@@ -108,8 +119,35 @@ def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
     residual = (xi - smooth)[NOISE_WINDOW // 2 : -(NOISE_WINDOW // 2)]
     mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     sigma = 1.4826 * mad / np.sqrt(1.0 - h0)
+    quiet = np.percentile(np.abs(residual), 25, axis=0) / (QUARTILE_OF_ABS_NORMAL * np.sqrt(1.0 - h0))
     cov = residual.T @ residual / (residual.shape[0] * (1.0 - h0))
-    return PositionNoise(sigma, cov)
+    return PositionNoise(sigma, cov, quiet)
+
+
+def encoder_quanta(trajectory: JointTrajectory) -> np.ndarray:
+    """(n,) the count of each column of ``trajectory`` whose positions move on a grid, 0 where none is seen.
+
+    A grid: at least :data:`MIN_GRID_STEPS` changes, every one a whole number of the smallest, which is above
+    round-off (:data:`MIN_QUANTUM_RAD`; float values are on a grid of ulps), and not all the same step taken at
+    every sample (a joint held at a velocity bound moves by equal steps, an encoder holds between counts or
+    moves by several)."""
+    out = np.zeros(trajectory.positions.shape[1])
+    for j, column in enumerate(trajectory.positions.T):
+        all_steps = np.abs(np.diff(column))
+        steps = all_steps[all_steps > 0.0]
+        if steps.size < MIN_GRID_STEPS:
+            continue
+        quantum = float(steps.min())
+        if quantum < MIN_QUANTUM_RAD:
+            continue
+        ratio = steps / quantum
+        whole = np.round(ratio)
+        if not np.all(np.abs(ratio - whole) <= GRID_TOLERANCE * np.maximum(ratio, 1.0)):
+            continue
+        if steps.size == all_steps.size and np.all(whole == whole[0]):
+            continue  # equal steps at every sample: a constant speed, not an encoder
+        out[j] = quantum
+    return out
 
 
 def smoothing_window(xi: np.ndarray, sigma_q: np.ndarray, period: float, source: str) -> tuple[int, np.ndarray]:
@@ -151,13 +189,16 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
     noise = estimate_position_noise(xi)
     sigma_q = noise.sigma * robot.controlled_mask
     dt = np.diff(times)
-    if np.max(sigma_q) < NOISELESS_SIGMA_RAD:
+    exact = np.max(sigma_q) < NOISELESS_SIGMA_RAD
+    if not exact and noise.quiet_sigma is not None and np.max(noise.quiet_sigma * robot.controlled_mask) < NOISELESS_SIGMA_RAD:
+        exact = not encoder_quanta(trajectory).any()  # kinks, not noise (encoders on a grid are never exact)
+    if exact:
         velocities = np.array([pin.difference(model, q_all[k], q_all[k + 1]) for k in range(len(dt))]) / dt[:, None]
         configurations, weights = q_all[:-1], dt
         times = times[:-1]
         velocity_noise = np.zeros(model.nv)
         velocity_noise_cov = np.zeros((model.nv, model.nv))
-        smoothed = False
+        smoothed, window = False, 0
     else:
         period = float(np.median(dt))
         window, xi_dot = smoothing_window(xi, sigma_q, period, trajectory.source)
@@ -173,4 +214,4 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
         velocity_noise_cov = noise.cov * np.outer(mask, mask) * gain**2
         smoothed = True
     velocities = velocities * robot.controlled_mask
-    return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed)
+    return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed, window)

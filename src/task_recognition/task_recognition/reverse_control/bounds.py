@@ -13,7 +13,12 @@ A bound is taken as active at a sample when, by the robot description's limits a
   step (a step that ends at the limit was shaped by it);
 * or its speed is on a plateau at its own largest speed: a controller's velocity bound (the URDF's, or one
   scaled below it — unknown to the observer) flattens the speed for several samples, a free motion reaches its
-  peak speed at one instant.
+  peak speed at one instant;
+* or its speed, as a share of its URDF velocity limit, is the largest such share of the motion, reached (to
+  round-off) by at least :data:`PLATEAU_SAMPLES` (joint, sample) pairs in all: a velocity bound at a common scale
+  of the URDF's limits (pink's ``VelocityLimit``, a SoT velocity limiter, at scale 1 or below) holds several
+  joints, or one joint at several instants, at the same share — also a bound that is active for a single step
+  of each joint — while free joints reach their own peak shares at single, different values.
 """
 
 from __future__ import annotations
@@ -54,7 +59,22 @@ def at_bounds(motion: Motion, robot: RobotModel) -> np.ndarray:
         plateau = speed >= (1.0 - SPEED_PLATEAU) * top
         if np.count_nonzero(plateau) >= PLATEAU_SAMPLES:
             out[:, iv] |= plateau
-    return out
+    return out | _at_common_speed_share(v, robot)
+
+
+def _at_common_speed_share(v: np.ndarray, robot: RobotModel) -> np.ndarray:
+    """(T, nv) bool: coordinates whose speed is the motion's largest share of their URDF velocity limit, where
+    that share is reached by at least :data:`PLATEAU_SAMPLES` (joint, sample) pairs (see module docstring)."""
+    limits = np.asarray(robot.model.velocityLimit, dtype=float)
+    usable = (robot.controlled_mask > 0.0) & (limits > 0.0) & (limits < 1e30)
+    usable[: robot.model.joints[1].nv if robot.free_flyer else 0] = False  # the root has no velocity limit of its own
+    share = np.zeros(v.shape)
+    share[:, usable] = np.abs(v[:, usable]) / limits[usable]
+    top = float(share.max()) if share.size else 0.0
+    if top <= 0.0:
+        return np.zeros(v.shape, dtype=bool)
+    at_top = share >= (1.0 - SPEED_PLATEAU) * top
+    return at_top if np.count_nonzero(at_top) >= PLATEAU_SAMPLES else np.zeros(v.shape, dtype=bool)
 
 
 def masked_kinematics(kin: PoolKinematics, mask: np.ndarray) -> PoolKinematics:

@@ -1,4 +1,4 @@
-"""Discretisation of exact (noiseless) data: publish rate ≠ control rate.
+"""Systematic velocity errors of the data as recorded: publish rate ≠ control rate, quantised encoders.
 
 The row-space criterion holds for the velocity a controller applied at the configuration where it computed it.
 Two ways a state publisher breaks that, both measured from the data alone:
@@ -13,13 +13,32 @@ Two ways a state publisher breaks that, both measured from the data alone:
   part outside the selected rows, Σ_t w_t ‖P δ_t‖², joins the termination threshold (:mod:`.noise_floor`). For
   data sampled at the control rate it overestimates an error that is zero, by orders of magnitude less than
   what any task explains (measured: ≤ 1e-4 of ∫‖q̇‖² dt, against ≥ 1e-3 for the weakest true task).
+
+Quantised encoders (positions on a grid of one count, 2π / counts) are noisy data, smoothed, but their error is
+not white: a joint slower than a count per smoothing window is a staircase, and its smoothed velocity is zero
+between steps and a bump at each — an error of the joint's own speed, far above what the white-noise model of
+the same σ predicts. The grid is read from the data (:func:`encoder_quanta`); the error is then estimated by
+re-quantising the smoothed trajectory onto the same grid and preparing it as the recording was: the difference
+of the two velocity estimates is a sample of the quantisation error along the same path (the same joints cross
+the same counts at nearly the same times), and its part outside the selected rows joins the threshold as δ does.
+
+Smoothing itself is biased where the motion curves within a window — most at the start of a motion driven by
+stiff tasks, where the local cubic of the first half-window (one-sided) cannot follow the exponential. The bias
+is measured from the data by the change of the derivative when the window is doubled (:func:`smoothing_bias`):
+a bias growing as a power ≥ 3 of the window changes by at least as much as it is, so this overestimates it
+where the Taylor model holds and measures it where the motion is too fast for the window. Its part outside the
+selected rows joins the threshold too (it carries some velocity noise of its own, which only raises ε).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
+from scipy.signal import savgol_filter
 
-from ..motion import Motion
+from ..motion import SMOOTHING_ORDER, Motion, encoder_quanta
+from ..robot import RobotModel
+from ..trajectory import JointTrajectory, to_configurations
 
 SAME_VELOCITY = 1e-9  # relative to the RMS speed: consecutive velocities this close are one control step
 
@@ -48,9 +67,91 @@ def control_steps(motion: Motion) -> Motion:
 
 
 def step_change(motion: Motion) -> np.ndarray | None:
-    """δ_t = (q̇_t − q̇_{t−1}) / 2 (T, nv), zero at the first sample; None for smoothed (noisy) data."""
+    """δ_t (T, nv): half the change of each velocity coordinate over one sample, the smaller in magnitude of the
+    backward and forward changes (zero where they differ in sign: minmod), the forward one at the first sample
+    and the backward one at the last; None for smoothed (noisy) data.
+
+    Where the motion is smooth, both changes are Δt q̈ and either is the first-order error of a forward
+    difference; where the velocity has a kink — a bound that starts or stops holding a joint, a task entering
+    the stack — one of them is the jump, which a forward difference from a controller at the publish rate does
+    not err by, and the smaller one is kept."""
     if motion.smoothed:
         return None
-    out = np.zeros_like(motion.velocities)
-    out[1:] = 0.5 * np.diff(motion.velocities, axis=0)
-    return out
+    change = 0.5 * np.diff(motion.velocities, axis=0)  # (T-1, nv): change from t to t+1
+    if change.shape[0] == 0:
+        return np.zeros_like(motion.velocities)
+    backward = np.vstack([change[:1], change])  # at t: change from t-1 to t (forward at t = 0)
+    forward = np.vstack([change, change[-1:]])  # at t: change from t to t+1 (backward at the last sample)
+    return np.where(backward * forward > 0.0, np.sign(backward) * np.minimum(np.abs(backward), np.abs(forward)), 0.0)
+
+
+def velocity_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
+                    skip_ms: float = 0.0) -> np.ndarray | None:
+    """(K, T, nv) the systematic velocity errors expected in ``motion`` (prepared from ``trajectory``), each of
+    which the termination threshold takes into account (:meth:`NoiseFloor.discretisation`): δ of forward
+    differences for exact data; the smoothing bias and, for encoders on a grid, the quantisation error for
+    smoothed data. None for none."""
+    if not motion.smoothed:
+        change = step_change(motion)
+        return None if change is None else change[None]
+    errors = [smoothing_bias(trajectory, motion, robot, support_frame_id, skip_ms)]
+    quantised = quantisation_error(trajectory, motion, robot, support_frame_id, skip_ms)
+    if quantised is not None:
+        errors.append(quantised)
+    return np.stack(errors)
+
+
+def smoothing_bias(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
+                   skip_ms: float = 0.0) -> np.ndarray:
+    """(T, nv) the change of the Savitzky–Golay velocity of ``motion`` (smoothed data prepared from
+    ``trajectory``) when its window is doubled: a measure of its smoothing bias (see module docstring)."""
+    model = robot.model
+    configurations = to_configurations(_kept(trajectory, skip_ms), robot, support_frame_id)
+    reference = configurations[0]
+    xi = np.array([pin.difference(model, reference, q) for q in configurations])
+    window = motion.smoothing_window
+    period = float(np.median(motion.weights_s))
+    wider = min(2 * window - 1, xi.shape[0] if xi.shape[0] % 2 else xi.shape[0] - 1)
+    change = (savgol_filter(xi, wider, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp")
+              - savgol_filter(xi, window, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp"))
+    smoothed = savgol_filter(xi, window, SMOOTHING_ORDER, axis=0, mode="interp")
+    velocity = np.array([pin.dIntegrate(model, reference, x, pin.ArgumentPosition.ARG1) @ c for x, c in zip(smoothed, change)])
+    return velocity * robot.controlled_mask
+
+
+def _kept(trajectory: JointTrajectory, skip_ms: float) -> JointTrajectory:
+    """``trajectory`` without the samples that ``skip_ms`` drops (as :func:`prepare_motion` drops them)."""
+    keep = trajectory.times_s - trajectory.times_s[0] >= skip_ms / 1000.0 - 1e-12
+    return trajectory.slice(int(np.argmax(keep)))
+
+
+def quantisation_error(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
+                       skip_ms: float = 0.0) -> np.ndarray | None:
+    """(T, nv) a sample of the velocity error that quantised encoders put in ``motion`` (smoothed data prepared
+    from ``trajectory``), or None when no joint is on a grid: the Savitzky–Golay derivative (the window
+    ``motion`` was smoothed with) of the rounding error Q(x) − x along the smoothed path x (see module docstring)."""
+    if not motion.smoothed:
+        return None
+    quanta = encoder_quanta(_kept(trajectory, skip_ms))
+    if not quanta.any():
+        return None
+    model = robot.model
+    smooth = motion.configurations
+    rounded = smooth.copy()
+    for j, name in enumerate(trajectory.joint_names):
+        if quanta[j] > 0.0 and model.existJointName(name):
+            iq = model.joints[model.getJointId(name)].idx_q
+            rounded[:, iq] = np.round(smooth[:, iq] / quanta[j]) * quanta[j]
+    if robot.free_flyer and trajectory.base_poses is None:  # the base follows the joints (support held)
+        smooth, rounded = (_with_support_base(q, robot, support_frame_id) for q in (smooth, rounded))
+    error = np.array([pin.difference(model, a, b) for a, b in zip(smooth, rounded)])  # (T, nv) Q(x) − x
+    period = float(np.median(motion.weights_s))
+    velocity = savgol_filter(error, motion.smoothing_window, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp")
+    return velocity * robot.controlled_mask
+
+
+def _with_support_base(q: np.ndarray, robot: RobotModel, support_frame_id: int) -> np.ndarray:
+    """``q`` (T, nq) with each base placed so that the support frame stays where it is in the reference."""
+    trajectory = JointTrajectory(np.arange(q.shape[0], dtype=float), list(robot.actuated_joints),
+                                 q[:, robot.joint_q_indices(list(robot.actuated_joints))])
+    return to_configurations(trajectory, robot, support_frame_id)

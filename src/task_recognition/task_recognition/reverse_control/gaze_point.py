@@ -2,13 +2,15 @@
 
 The gaze Jacobian depends on the gazed point (:mod:`task_recognition.tasks.gaze_task`), which the motion does
 not give directly: it is first estimated from the exponential image-plane trajectory an active gaze task
-produces (eq. 1), then refined during selection so that the selected set explains the most motion.
+produces (eq. 1) — moved, when that path is not straight, to where the image path keeps to the straight line
+to the image centre that any reference profile gives (a minimum-jerk one) — then refined during selection so
+that the selected set explains the most motion.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, minimize_scalar
 
 from ..motion import Motion
 from ..tasks.gaze_task import MIN_DEPTH
@@ -16,6 +18,7 @@ from .kinematics import PoolKinematics
 from .row_space import RowSpace
 
 START_DEPTHS_M = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)  # starting points on the last optical axis [m]
+STRAIGHT_PATH = 1e-6  # an image path this far off its straight line (share of its motion) is straight
 
 
 def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.ndarray:
@@ -49,7 +52,48 @@ def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.nd
             continue
         if sol.cost < best_cost and kin.camera_points(name, sol.x[:3])[:, 2].min() > MIN_DEPTH:
             best_cost, best_point = sol.cost, sol.x[:3]
-    return np.asarray(best_point)
+    return _on_straight_image_path(kin, name, motion, np.asarray(best_point))
+
+
+def _on_straight_image_path(kin: PoolKinematics, name: str, motion: Motion, point: np.ndarray) -> np.ndarray:
+    """``point``, or a point of the last optical axis whose image path is straighter.
+
+    Any gaze task whose reference moves along its error, s*(t) = a(t) s(0) — an exponential (eq. 1), a
+    minimum-jerk or any other profile a(t) — keeps the image of its point on the straight line from s(0) to the
+    image centre, where it ends (on the last optical axis). The exponential fit of :func:`estimate_gaze_point`
+    is kept when its image path is straight already (to :data:`STRAIGHT_PATH` of its image motion), as it is
+    for exponential tasks; otherwise the depth on the last optical axis whose image path is straightest is
+    searched (a grid of :data:`START_DEPTHS_M`, then a bounded search around its best), and its point is taken
+    if its path is straighter, relative to its image motion."""
+    sqrt_w = np.sqrt(motion.weights_s)
+    rot_end, pos_end = kin.camera_rotations[name][-1], kin.camera_positions[name][-1]
+    axis = rot_end[:, 2]
+
+    def crookedness(x: np.ndarray) -> float:
+        p_c = kin.camera_points(name, x)
+        if p_c[:, 2].min() <= MIN_DEPTH:
+            return np.inf
+        s = p_c[:, :2] / p_c[:, 2][:, None]
+        moved = float(np.sum(np.sum((s - s[0]) ** 2, axis=1) * motion.weights_s))
+        norm = float(np.linalg.norm(s[0]))
+        if moved == 0.0 or norm == 0.0:
+            return np.inf
+        u = s[0] / norm
+        return float(np.sum(((s[:, 0] * u[1] - s[:, 1] * u[0]) * sqrt_w) ** 2)) / moved
+
+    before = crookedness(point)
+    if before <= STRAIGHT_PATH:
+        return point
+    grid = np.log(START_DEPTHS_M)
+    costs = [crookedness(pos_end + np.exp(g) * axis) for g in grid]
+    k = int(np.argmin(costs))
+    if not np.isfinite(costs[k]):
+        return point
+    bounds = (grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)])
+    sol = minimize_scalar(lambda g: crookedness(pos_end + np.exp(g) * axis), bounds=bounds, method="bounded",
+                          options={"xatol": 1e-4})
+    depth, cost = (float(np.exp(sol.x)), float(sol.fun)) if sol.fun < costs[k] else (START_DEPTHS_M[k], costs[k])
+    return pos_end + depth * axis if cost < before else point
 
 
 def refine_gaze_point(

@@ -1,8 +1,9 @@
 """When a residual motion is noise: the termination threshold ε and the significance of a task's contribution.
 
 The paper sets ε by hand; here it is estimated from the data (:meth:`Motion.noise_energy_per_dof`, the
-velocity-noise covariance, and for exact data the forward-difference error of :mod:`.discretisation`), and
-``RecognitionOptions.epsilon`` overrides it.
+velocity-noise covariance, and the systematic velocity errors of :mod:`.discretisation`: forward differences
+of exact data, smoothing bias and encoder quantisation of smoothed data), and ``RecognitionOptions.epsilon``
+overrides it.
 """
 
 from __future__ import annotations
@@ -28,22 +29,30 @@ class NoiseFloor:
     per_dof: float  # expected ∫ n² dt along one unit direction
     floor: float  # numerical floor of ∫‖P q̇‖² dt
     user_epsilon: float | None  # the user's ε, if any
-    step_change: np.ndarray | None = None  # (T, nv) δ_t of forward differences (exact data; see .discretisation)
+    errors: np.ndarray | None = None  # (K, T, nv) systematic velocity errors (see .discretisation)
+    smoothed: bool = False  # the motion was smoothed (its errors are estimates, counted as its noise is)
 
     @classmethod
-    def of(cls, motion: Motion, epsilon: float | None, change: np.ndarray | None = None) -> "NoiseFloor":
-        """The floor of ``motion``; ``change`` is δ_t of the data as recorded (:func:`step_change` of the full-rate
-        motion, taken at ``motion``'s samples) — None for smoothed data."""
+    def of(cls, motion: Motion, epsilon: float | None, errors: np.ndarray | None = None) -> "NoiseFloor":
+        """The floor of ``motion``; ``errors`` are the systematic velocity errors of the data as recorded
+        (:func:`.discretisation.velocity_errors` of the full-rate motion, taken at ``motion``'s samples)."""
         floor = NUMERICAL_FLOOR * motion.motion_norm()
-        return cls(motion.weights_s, motion.velocity_noise_cov, motion.noise_energy_per_dof(), floor, epsilon, change)
+        return cls(motion.weights_s, motion.velocity_noise_cov, motion.noise_energy_per_dof(), floor, epsilon, errors,
+                   motion.smoothed)
+
+    def outside(self, space: RowSpace) -> np.ndarray:
+        """(K,) Σ_t w_t ‖P e_kt‖² for each systematic velocity-error field: its part outside ``space``'s rows."""
+        if self.errors is None:
+            return np.zeros(0)
+        out = []
+        for d in self.errors:
+            inside = np.einsum("tnk,tn->tk", space.basis, d) if space.basis.shape[2] else np.zeros((d.shape[0], 0))
+            out.append(float(np.sum(self.weights * (np.sum(d**2, axis=1) - np.sum(inside**2, axis=1)))))
+        return np.asarray(out)
 
     def discretisation(self, space: RowSpace) -> float:
-        """Σ_t w_t ‖P δ_t‖²: the forward-difference error expected outside ``space``'s rows (exact data)."""
-        if self.step_change is None:
-            return 0.0
-        d = self.step_change
-        inside = np.einsum("tnk,tn->tk", space.basis, d) if space.basis.shape[2] else np.zeros((d.shape[0], 0))
-        return float(np.sum(self.weights * (np.sum(d**2, axis=1) - np.sum(inside**2, axis=1))))
+        """Σ_k Σ_t w_t ‖P e_kt‖²: the systematic velocity errors expected outside ``space``'s rows."""
+        return float(np.sum(self.outside(space)))
 
     def complement_noise(self, space: RowSpace) -> float:
         """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space:
@@ -60,11 +69,13 @@ class NoiseFloor:
         return self.epsilon_of_noise(self.complement_noise(space), self.discretisation(space))
 
     def epsilon_of_noise(self, complement_noise: float, discretisation: float = 0.0) -> float:
-        """ε from the noise and the discretisation error expected in the complement of the selected rows (or the
-        user's ε)."""
+        """ε from the noise and the systematic errors expected in the complement of the selected rows (or the
+        user's ε): :data:`NOISE_FLOOR_FACTOR` times the noise, and times the errors of smoothed data (estimates
+        from noisy data, like the noise; those of exact data, δ of forward differences, already overestimate)."""
         if self.user_epsilon is not None:
             return self.user_epsilon
-        return NOISE_FLOOR_FACTOR * complement_noise + discretisation + self.floor
+        factor = NOISE_FLOOR_FACTOR if self.smoothed else 1.0  # estimated errors of smoothed data count as noise
+        return NOISE_FLOOR_FACTOR * complement_noise + factor * discretisation + self.floor
 
     def significant(self, reduction: float, dim: int) -> bool:
         """Whether a task explains more motion than noise along ``dim`` directions would."""

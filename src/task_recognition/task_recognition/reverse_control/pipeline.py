@@ -16,7 +16,7 @@ from ..tasks import GazeTask
 from ..trajectory import JointTrajectory
 from .bounds import at_bounds, bound_warning, masked_kinematics
 from .candidates import Candidates, build_candidates
-from .discretisation import control_steps, step_change
+from .discretisation import control_steps, velocity_errors
 from .gaze_point import estimate_gaze_point
 from .kinematics import pool_kinematics
 from .paper import select_paper
@@ -75,6 +75,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     method = Method(options.method)
     motion = control_steps(prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms))
     reg = regularisation_columns(motion, pool)
+    errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms)  # of the data as recorded
     warnings = []
     mask = None
     bounded = at_bounds(motion, pool.robot)
@@ -82,8 +83,8 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         mask = 1.0 - bounded
         motion = replace(motion, velocities=motion.velocities * mask)
         reg = None if reg is None else reg.masked(mask)
+        errors = None if errors is None else errors * mask
         warnings.append(bound_warning(bounded, pool.robot))
-    change = step_change(motion)
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
     coarse_motion = motion.every(step)
     coarse_kin = pool_kinematics(coarse_motion, pool)
@@ -91,7 +92,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         coarse_kin = masked_kinematics(coarse_kin, mask[::step])
     coarse = SelectionProblem(
         coarse_motion, coarse_kin, options.epsilon, None if reg is None else reg.every(step),
-        None if change is None else change[::step],  # δ of the recorded samples, integrated on the coarse ones
+        None if errors is None else errors[:, ::step],  # errors of the recorded samples, integrated on the coarse ones
     )
     chosen, coarse_candidates, separation = select(method, coarse, pool)
     if separation is not None:
@@ -103,10 +104,10 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     local = None
     if options.switches and separation is None:  # a switch is found on the residual's floor: none here
         local = SelectionProblem(motion, kin, options.epsilon)  # per-sample residuals (no global regressors)
-        indices = switch_indices(local, candidates, chosen)
+        indices = switch_indices(local, candidates, chosen, bounded)
         if indices:
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
-    full = SelectionProblem(motion, kin, options.epsilon, reg, change, shares_rows_with=local)
+    full = SelectionProblem(motion, kin, options.epsilon, reg, errors, shares_rows_with=local)
     result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates)
     result.warnings[:0] = warnings
     return result

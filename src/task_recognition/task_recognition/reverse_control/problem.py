@@ -27,14 +27,14 @@ class SelectionProblem:
         kin: PoolKinematics,
         epsilon: float | None,
         regularisation: RegularisationColumns | None = None,
-        step_change: np.ndarray | None = None,
+        velocity_errors: "VelocityErrors | None" = None,
         shares_rows_with: "SelectionProblem | None" = None,
     ) -> None:
         self.motion, self.kin = motion, kin
         self.regularisation = regularisation
         self.weights = motion.weights_s
         self.motion_norm = motion.motion_norm()
-        self.noise = NoiseFloor.of(motion, epsilon, step_change)
+        self.noise = NoiseFloor.of(motion, epsilon, velocity_errors)
         self._base: RowSpace | None = None
         self._spaces: dict[tuple[Candidate, ...], RowSpace] = {}
         # factorisations of the support and candidate rows (None: dependent rows), shared by the problems of one
@@ -99,18 +99,17 @@ class SelectionProblem:
 
     def stack_fit(self, candidates: Candidates, names: list[str]) -> StackFit:
         """The :class:`StackFit` of the support and the tasks ``names`` (in order) on this problem's samples
-        (:func:`row_space.stack_fit`, with δ of the discretisation as its error field when there is one; by one
-        row space per prefix if the rows are dependent)."""
+        (:func:`row_space.stack_fit`, with the systematic velocity errors of the noise floor as its error fields;
+        by one row space per prefix if the rows are dependent)."""
         motion, reg = self.motion, self.regularisation
         regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
-        change = self.noise.step_change
+        errors = self.noise.errors
         rows = self.rows_of(candidates, names)
         if rows is not None:
-            return stack_fit(rows, motion.velocities, self.weights, motion.velocity_noise_cov, regressors, upper,
-                             None if change is None else change[None])
+            return stack_fit(rows, motion.velocities, self.weights, motion.velocity_noise_cov, regressors, upper, errors)
         spaces = [self.space_of(candidates, names[:k]) for k in range(len(names) + 1)]  # the rank-revealing path
         last = spaces[-1]
         unique = self.unique_contributions(candidates, names)
-        outside = np.array([self.noise.discretisation(last)] if change is not None else [])
+        outside = self.noise.outside(last)
         return StackFit([space.residual_norm() for space in spaces], last.moments, last.coefficients(),
                         self.noise.complement_noise(last), outside, [unique[n] for n in names])

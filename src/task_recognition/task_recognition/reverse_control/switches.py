@@ -10,6 +10,11 @@ is at the numerical floor wherever i is not in the stack, and not where it is: a
 e_i ≈ 0 on [τ, T]. A task that has merely converged is still needed (it holds its value against the motion of
 the others), so its e_i stays well above the floor; and where nothing moves any more the motion has ended.
 
+Where a joint is at a position or velocity bound (:mod:`.bounds`), the bound's direction joins the row space
+and takes over the part of the motion a task would explain along it: there, a task's e_i at the floor does not
+say the task is out of the stack (heavily saturated stretches of a weighted-QP motion look like a stack of
+fewer tasks). So a stretch on which a bound is active is never taken as the quiet side of a switch.
+
 The test is made on exact joint data only (no smoothing: the numerical floor is the only noise). On noisy data
 (mocap IK, physics) the motion a converged task still explains is buried in the noise of a short tail, so a
 switch could not be told from convergence there; such motions are analysed as one stack.
@@ -29,15 +34,18 @@ MERGE_S = 0.05  # [s] switches of several tasks closer than this are one switch
 AT_REST = 1e-24  # a stretch carrying less of ∫‖q̇‖² dt than this is at rest: velocities 1e-12 of the motion's, round-off
 
 
-def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: list[str]) -> list[int]:
+def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: list[str],
+                   bounded: np.ndarray | None = None) -> list[int]:
     """Sample indices s (velocity samples of ``problem.motion``) at which the stack changes: the first sample
     of each new stack, sorted; empty when the motion is one stack (or the data are not exact).
 
-    ``problem`` must carry no global regressors (its per-sample residuals are then local, as eq. 3 is).
+    ``problem`` must carry no global regressors (its per-sample residuals are then local, as eq. 3 is);
+    ``bounded`` (T, nv) marks the coordinates at a bound (see the module docstring).
     """
     motion = problem.motion
     if motion.smoothed or not chosen:
         return []
+    free = np.ones(motion.n_samples, dtype=bool) if bounded is None else ~bounded.any(axis=1)
     weights, times = problem.weights, motion.times_s
     moving = weights * np.sum(motion.velocities**2, axis=1)  # (T,) w_t ‖q̇_t‖²
     contributions = problem.sample_contributions(candidates, chosen)
@@ -45,7 +53,7 @@ def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: li
     for name in chosen:
         excess = weights * np.maximum(contributions[name], 0.0)
         for s, before_quiet in ((_entry(excess, moving), True), (_exit(excess, moving), False)):
-            if s is not None and _is_switch(excess, moving, times, s, before_quiet):
+            if s is not None and (free[:s] if before_quiet else free[s:]).all() and _is_switch(excess, moving, times, s, before_quiet):
                 found.append(s)
     return _merged(sorted(found), times)
 

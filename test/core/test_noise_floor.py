@@ -1,0 +1,97 @@
+"""The noise floor read from the data (issue 9): what publish rates, smoothing and quantised encoders add to the
+threshold ε, velocity bounds held for a single step, and the gazed point of a non-exponential gaze task
+(:mod:`task_recognition.reverse_control.discretisation`, ``.bounds``, ``.gaze_point``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from task_recognition.bench.families import MotionSpec, load_family
+from task_recognition.motion import Motion, encoder_quanta, prepare_motion
+from task_recognition.pool import TaskPool
+from task_recognition.reverse_control import recognize
+from task_recognition.reverse_control.bounds import at_bounds
+from task_recognition.reverse_control.discretisation import quantisation_error, step_change, velocity_errors
+from task_recognition.trajectory import JointTrajectory
+
+
+def _motion(pool: TaskPool, velocities: np.ndarray) -> Motion:
+    n, nv = velocities.shape
+    q = np.tile(pool.robot.q_reference, (n, 1))
+    zeros = np.zeros(nv)
+    return Motion(np.arange(n) * 0.005, np.full(n, 0.005), q, velocities, zeros, np.zeros((nv, nv)), False)
+
+
+def _bench_motion(pool: TaskPool, family: str, index: int):
+    """Motion ``index`` of ``family`` on the tuning seed 0."""
+    return load_family(family).build(MotionSpec(family, f"{family} {index:03d}", 0, {"index": index}), pool)
+
+
+def test_encoder_grid_is_read_per_joint_and_float_columns_have_none():
+    """Columns whose changes are whole multiples of their smallest change are on a grid of that count."""
+    rng = np.random.default_rng(0)
+    quantum = 2 * np.pi / 2**17
+    smooth = np.cumsum(rng.normal(scale=1e-3, size=(200, 3)), axis=0)
+    positions = smooth.copy()
+    positions[:, :2] = np.round(smooth[:, :2] / quantum) * quantum
+    quanta = encoder_quanta(JointTrajectory(np.arange(200) * 0.005, ["a", "b", "c"], positions))
+    assert quanta[:2] == pytest.approx([quantum, quantum], rel=1e-9) and quanta[2] == 0.0
+
+
+def test_first_sample_of_exact_data_gets_the_forward_change():
+    """δ_0 is the forward change (q̇_1 − q̇_0)/2: the first step has no earlier one, and is not free of error."""
+    v = np.arange(12.0).reshape(4, 3) ** 2
+    delta = step_change(Motion(np.arange(4.0), np.ones(4), np.zeros((4, 3)), v, np.zeros(3), np.zeros((3, 3)), False))
+    assert delta[0] == pytest.approx(0.5 * (v[1] - v[0])) and delta[2] == pytest.approx(0.5 * (v[2] - v[1]))
+
+
+def test_quantised_encoders_add_an_error_term_that_float_encoders_do_not(pool: TaskPool):
+    """Smoothed data: a smoothing-bias term always, a quantisation term only for encoders on a grid."""
+    quantised = _bench_motion(pool, "quantised", 9).trajectory
+    motion = prepare_motion(quantised, pool.robot, pool.support.frame_id)
+    assert motion.smoothed and motion.smoothing_window > 0
+    error = quantisation_error(quantised, motion, pool.robot, pool.support.frame_id)
+    assert error is not None and error.shape == motion.velocities.shape and np.any(error != 0.0)
+    assert velocity_errors(quantised, motion, pool.robot, pool.support.frame_id).shape[0] == 2
+    noisy = JointTrajectory(quantised.times_s, quantised.joint_names,
+                            quantised.positions + np.random.default_rng(1).normal(scale=1e-5, size=quantised.positions.shape))
+    noisy_motion = prepare_motion(noisy, pool.robot, pool.support.frame_id)
+    assert quantisation_error(noisy, noisy_motion, pool.robot, pool.support.frame_id) is None
+    assert velocity_errors(noisy, noisy_motion, pool.robot, pool.support.frame_id).shape[0] == 1
+
+
+def test_quantised_encoders_do_not_make_the_recognizer_invent_tasks(pool: TaskPool):
+    """A pink motion read through 2^17-count encoders (tuning seed 0, motion 4: right_screw for right_grab before
+    the quantisation error joined ε) gives the true set."""
+    motion = _bench_motion(pool, "quantised", 4)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == sorted(motion.truth) and result.explained
+
+
+def test_a_velocity_bound_held_for_single_steps_of_several_joints_is_found(pool: TaskPool):
+    """Three joints at the same share of their URDF velocity limits, each at one sample only, are at a bound;
+    free joints reaching different peak shares are not."""
+    robot = pool.robot
+    limits = np.asarray(robot.model.velocityLimit)
+    joints = [robot.model.joints[robot.model.getJointId(n)].idx_v for n in robot.controlled_joints[:5]]
+    t = np.linspace(0.0, 1.0, 201)
+    v = np.zeros((201, robot.nv))
+    for k, iv in enumerate(joints):
+        v[:, iv] = limits[iv] * (0.05 + 0.02 * k) * np.sin(np.pi * t * (1.0 + 0.1 * k))  # free: distinct peaks
+    assert not at_bounds(_motion(pool, v), robot).any()
+    for k, iv in enumerate(joints[:3]):
+        v[40 + 30 * k, iv] = 0.15 * limits[iv]  # a bound at 15 % of the URDF's limit, one step each
+    bounded = at_bounds(_motion(pool, v), robot)
+    assert sorted(zip(*np.nonzero(bounded))) == [(40 + 30 * k, iv) for k, iv in enumerate(joints[:3])]
+
+
+def test_a_minimum_jerk_gaze_is_found_as_gaze_not_as_head(pool: TaskPool):
+    """Tuning seed 0, min-jerk motion 17 (chest and a gaze following a minimum-jerk reference): its image path is
+    straight but not exponential; the gazed point is found on the last optical axis and the set is exact (it was
+    read as head when the point came from the exponential fit alone)."""
+    motion = _bench_motion(pool, "min-jerk", 17)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == ["chest", "gaze"] == sorted(motion.truth)
+    gaze = next(t for t in result.tasks if t.name == "gaze")
+    assert np.linalg.norm(np.asarray(gaze.gazed_point) - motion.truth_targets["gaze"][:3]) < 1e-3
