@@ -53,12 +53,12 @@ def test_quantised_encoders_add_an_error_term_that_float_encoders_do_not(pool: T
     assert motion.smoothed and motion.smoothing_window > 0
     error = quantisation_error(quantised, motion, pool.robot, pool.support.frame_id)
     assert error is not None and error.shape == motion.velocities.shape and np.any(error != 0.0)
-    assert velocity_errors(quantised, motion, pool.robot, pool.support.frame_id).shape[0] == 2
+    assert velocity_errors(quantised, motion, pool.robot, pool.support.frame_id).fields.shape[0] == 2
     noisy = JointTrajectory(quantised.times_s, quantised.joint_names,
                             quantised.positions + np.random.default_rng(1).normal(scale=1e-5, size=quantised.positions.shape))
     noisy_motion = prepare_motion(noisy, pool.robot, pool.support.frame_id)
     assert quantisation_error(noisy, noisy_motion, pool.robot, pool.support.frame_id) is None
-    assert velocity_errors(noisy, noisy_motion, pool.robot, pool.support.frame_id).shape[0] == 1
+    assert velocity_errors(noisy, noisy_motion, pool.robot, pool.support.frame_id).fields.shape[0] == 1
 
 
 def test_quantised_encoders_do_not_make_the_recognizer_invent_tasks(pool: TaskPool):

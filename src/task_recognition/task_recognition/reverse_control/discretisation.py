@@ -27,14 +27,17 @@ stiff tasks, where the local cubic of the first half-window (one-sided) cannot f
 is measured from the data by the change of the derivative when the window is doubled (:func:`smoothing_bias`):
 a bias growing as a power ≥ 3 of the window changes by at least as much as it is, so this overestimates it
 where the Taylor model holds and measures it where the motion is too fast for the window. Its part outside the
-selected rows joins the threshold too (it carries some velocity noise of its own, which only raises ε).
+selected rows joins the threshold too, less the velocity noise that the change carries (the noise of the
+difference of the two derivative filters): on noisy data (motion capture) it is mostly that noise.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pinocchio as pin
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs, savgol_filter
 
 from ..motion import SMOOTHING_ORDER, Motion, encoder_quanta
 from ..robot import RobotModel
@@ -85,20 +88,52 @@ def step_change(motion: Motion) -> np.ndarray | None:
     return np.where(backward * forward > 0.0, np.sign(backward) * np.minimum(np.abs(backward), np.abs(forward)), 0.0)
 
 
+@dataclass(frozen=True)
+class VelocityErrors:
+    """Systematic velocity errors of a motion: ``fields`` (K, T, nv), and for each field the velocity noise it
+    carries, ``noise_share`` (K,), as a multiple of the motion's own velocity noise (its part of the field's
+    energy is not an error of the data and is not counted twice: :meth:`NoiseFloor.discretisation`)."""
+
+    fields: np.ndarray
+    noise_share: np.ndarray
+
+    def every(self, step: int) -> "VelocityErrors":
+        return VelocityErrors(self.fields[:, ::step], self.noise_share)
+
+    def masked(self, mask: np.ndarray) -> "VelocityErrors":
+        return VelocityErrors(self.fields * mask, self.noise_share)
+
+
 def velocity_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
-                    skip_ms: float = 0.0) -> np.ndarray | None:
-    """(K, T, nv) the systematic velocity errors expected in ``motion`` (prepared from ``trajectory``), each of
-    which the termination threshold takes into account (:meth:`NoiseFloor.discretisation`): δ of forward
-    differences for exact data; the smoothing bias and, for encoders on a grid, the quantisation error for
-    smoothed data. None for none."""
+                    skip_ms: float = 0.0) -> VelocityErrors | None:
+    """The systematic velocity errors expected in ``motion`` (prepared from ``trajectory``), which the
+    termination threshold takes into account (:meth:`NoiseFloor.discretisation`): δ of forward differences for
+    exact data; the smoothing bias and, for encoders on a grid, the quantisation error for smoothed data."""
     if not motion.smoothed:
         change = step_change(motion)
-        return None if change is None else change[None]
-    errors = [smoothing_bias(trajectory, motion, robot, support_frame_id, skip_ms)]
+        return None if change is None else VelocityErrors(change[None], np.zeros(1))
+    fields = [smoothing_bias(trajectory, motion, robot, support_frame_id, skip_ms)]
+    shares = [_doubling_noise_share(motion.smoothing_window, _wider(motion.smoothing_window, motion.n_samples))]
     quantised = quantisation_error(trajectory, motion, robot, support_frame_id, skip_ms)
-    if quantised is not None:
-        errors.append(quantised)
-    return np.stack(errors)
+    if quantised is not None:  # the rounding error of a smooth path: no noise of its own
+        fields.append(quantised)
+        shares.append(0.0)
+    return VelocityErrors(np.stack(fields), np.asarray(shares))
+
+
+def _wider(window: int, samples: int) -> int:
+    """The doubled window of :func:`smoothing_bias` (odd, at most the samples)."""
+    return min(2 * window - 1, samples if samples % 2 else samples - 1)
+
+
+def _doubling_noise_share(window: int, wider: int) -> float:
+    """‖c_wider − c_window‖² / ‖c_window‖² for the centre derivative filters c: the white noise that the change
+    of :func:`smoothing_bias` carries, as a multiple of the noise of the velocity itself."""
+    narrow = savgol_coeffs(window, SMOOTHING_ORDER, deriv=1)
+    broad = savgol_coeffs(wider, SMOOTHING_ORDER, deriv=1)
+    pad = (wider - window) // 2
+    difference = broad - np.pad(narrow, (pad, pad))
+    return float(np.sum(difference**2) / np.sum(narrow**2))
 
 
 def smoothing_bias(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
@@ -111,7 +146,7 @@ def smoothing_bias(trajectory: JointTrajectory, motion: Motion, robot: RobotMode
     xi = np.array([pin.difference(model, reference, q) for q in configurations])
     window = motion.smoothing_window
     period = float(np.median(motion.weights_s))
-    wider = min(2 * window - 1, xi.shape[0] if xi.shape[0] % 2 else xi.shape[0] - 1)
+    wider = _wider(window, xi.shape[0])
     change = (savgol_filter(xi, wider, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp")
               - savgol_filter(xi, window, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp"))
     smoothed = savgol_filter(xi, window, SMOOTHING_ORDER, axis=0, mode="interp")

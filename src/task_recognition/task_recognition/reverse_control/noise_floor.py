@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..motion import Motion
+from .discretisation import VelocityErrors
 from .row_space import RowSpace
 
 NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
@@ -29,11 +30,11 @@ class NoiseFloor:
     per_dof: float  # expected ∫ n² dt along one unit direction
     floor: float  # numerical floor of ∫‖P q̇‖² dt
     user_epsilon: float | None  # the user's ε, if any
-    errors: np.ndarray | None = None  # (K, T, nv) systematic velocity errors (see .discretisation)
+    errors: VelocityErrors | None = None  # systematic velocity errors (see .discretisation)
     smoothed: bool = False  # the motion was smoothed (its errors are estimates, counted as its noise is)
 
     @classmethod
-    def of(cls, motion: Motion, epsilon: float | None, errors: np.ndarray | None = None) -> "NoiseFloor":
+    def of(cls, motion: Motion, epsilon: float | None, errors: VelocityErrors | None = None) -> "NoiseFloor":
         """The floor of ``motion``; ``errors`` are the systematic velocity errors of the data as recorded
         (:func:`.discretisation.velocity_errors` of the full-rate motion, taken at ``motion``'s samples)."""
         floor = NUMERICAL_FLOOR * motion.motion_norm()
@@ -45,14 +46,22 @@ class NoiseFloor:
         if self.errors is None:
             return np.zeros(0)
         out = []
-        for d in self.errors:
+        for d in self.errors.fields:
             inside = np.einsum("tnk,tn->tk", space.basis, d) if space.basis.shape[2] else np.zeros((d.shape[0], 0))
             out.append(float(np.sum(self.weights * (np.sum(d**2, axis=1) - np.sum(inside**2, axis=1)))))
         return np.asarray(out)
 
     def discretisation(self, space: RowSpace) -> float:
-        """Σ_k Σ_t w_t ‖P e_kt‖²: the systematic velocity errors expected outside ``space``'s rows."""
-        return float(np.sum(self.outside(space)))
+        """The systematic velocity errors expected outside ``space``'s rows (:meth:`errors_beyond_noise`)."""
+        return self.errors_beyond_noise(self.outside(space), self.complement_noise(space))
+
+    def errors_beyond_noise(self, outside: np.ndarray, complement_noise: float) -> float:
+        """Σ_k max(0, O_k − s_k N): the error fields' parts O_k outside the selected rows, each less the velocity
+        noise it carries (s_k times the complement noise N)."""
+        if self.errors is None or not len(outside):
+            return 0.0
+        return float(sum(max(0.0, float(o) - float(share) * complement_noise)
+                         for o, share in zip(outside, self.errors.noise_share)))
 
     def complement_noise(self, space: RowSpace) -> float:
         """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space:

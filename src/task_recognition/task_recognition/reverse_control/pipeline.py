@@ -83,7 +83,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         mask = 1.0 - bounded
         motion = replace(motion, velocities=motion.velocities * mask)
         reg = None if reg is None else reg.masked(mask)
-        errors = None if errors is None else errors * mask
+        errors = None if errors is None else errors.masked(mask)
         warnings.append(bound_warning(bounded, pool.robot))
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
     coarse_motion = motion.every(step)
@@ -92,7 +92,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         coarse_kin = masked_kinematics(coarse_kin, mask[::step])
     coarse = SelectionProblem(
         coarse_motion, coarse_kin, options.epsilon, None if reg is None else reg.every(step),
-        None if errors is None else errors[:, ::step],  # errors of the recorded samples, integrated on the coarse ones
+        None if errors is None else errors.every(step),  # errors of the recorded samples, integrated on the coarse ones
     )
     chosen, coarse_candidates, separation = select(method, coarse, pool)
     if separation is not None:

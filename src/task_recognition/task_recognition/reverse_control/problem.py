@@ -7,6 +7,7 @@ import numpy as np
 
 from ..motion import Motion
 from .candidates import Candidate, Candidates
+from .discretisation import VelocityErrors
 from .kinematics import PoolKinematics
 from .noise_floor import NoiseFloor
 from .regularisation import RegularisationColumns
@@ -27,7 +28,7 @@ class SelectionProblem:
         kin: PoolKinematics,
         epsilon: float | None,
         regularisation: RegularisationColumns | None = None,
-        velocity_errors: "VelocityErrors | None" = None,
+        velocity_errors: VelocityErrors | None = None,
         shares_rows_with: "SelectionProblem | None" = None,
     ) -> None:
         self.motion, self.kin = motion, kin
@@ -106,7 +107,8 @@ class SelectionProblem:
         errors = self.noise.errors
         rows = self.rows_of(candidates, names)
         if rows is not None:
-            return stack_fit(rows, motion.velocities, self.weights, motion.velocity_noise_cov, regressors, upper, errors)
+            return stack_fit(rows, motion.velocities, self.weights, motion.velocity_noise_cov, regressors, upper,
+                             None if errors is None else errors.fields)
         spaces = [self.space_of(candidates, names[:k]) for k in range(len(names) + 1)]  # the rank-revealing path
         last = spaces[-1]
         unique = self.unique_contributions(candidates, names)

@@ -43,7 +43,8 @@ def report(
         _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name], unique[name] / total)
         for order, name in enumerate(chosen, start=1)
     ]
-    epsilon = problem.noise.epsilon_of_noise(stack.complement_noise, float(np.sum(stack.outside)))  # δ: discretisation
+    epsilon = problem.noise.epsilon_of_noise(  # noise and systematic velocity errors (.discretisation)
+        stack.complement_noise, problem.noise.errors_beyond_noise(stack.outside, stack.complement_noise))
     fits_for_plot = []
     for name in selection_candidates:
         samples, cand = (motion, candidates[name]) if name in chosen else (selection.motion, selection_candidates[name])
