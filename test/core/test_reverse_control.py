@@ -156,7 +156,7 @@ def test_one_factorisation_report_equals_row_spaces_built_block_by_block(runs, m
     prefix, the regularisation's moments, the discretisation error outside the rows, each task's unique share,
     and the per-sample motion only one task explains — with the posture regressors, on a wrong (incomplete) set."""
     from task_recognition.reverse_control.candidates import build_candidates
-    from task_recognition.reverse_control.discretisation import step_change
+    from task_recognition.reverse_control.discretisation import VelocityErrors, step_change
     from task_recognition.reverse_control.problem import SelectionProblem
     from task_recognition.reverse_control.regularisation import regularisation_columns
 
@@ -166,14 +166,14 @@ def test_one_factorisation_report_equals_row_spaces_built_block_by_block(runs, m
     kin = pool_kinematics(motion, pool, names)
     candidates = build_candidates(kin, motion, {})
     reg = regularisation_columns(motion, pool)
-    problem = SelectionProblem(motion, kin, None, reg, step_change(motion))
+    problem = SelectionProblem(motion, kin, None, reg, VelocityErrors(step_change(motion)[None], np.zeros(1)))
     fit = problem.stack_fit(candidates, names)
     spaces = [problem.space_of(candidates, names[:k]) for k in range(len(names) + 1)]
     scale = motion.motion_norm()
     assert spaces[-1].residual_norm() > 1e-3 * scale
     np.testing.assert_allclose(fit.residual_norms, [s.residual_norm() for s in spaces], rtol=1e-9, atol=1e-12 * scale)
     np.testing.assert_allclose(fit.moments, spaces[-1].moments, rtol=1e-9, atol=1e-12 * scale)
-    np.testing.assert_allclose(fit.outside, [problem.noise.discretisation(spaces[-1])], rtol=1e-9, atol=1e-14 * scale)
+    np.testing.assert_allclose(fit.outside, problem.noise.outside(spaces[-1]), rtol=1e-9, atol=1e-14 * scale)
     for name, share in zip(names, fit.unique):
         without = problem.space_of(candidates, [n for n in names if n != name]).residual_norm()
         np.testing.assert_allclose(share, without - spaces[-1].residual_norm(), rtol=1e-8, atol=1e-12 * scale)
