@@ -57,3 +57,20 @@ def test_servo_tracked_motion_is_recognised_by_separation_and_flagged_unexplaine
     assert not result.explained and result.final_residual > 1e-3 * result.motion_norm
     warning = next(w for w in result.warnings if "separation" in w)
     assert "left unexplained" in warning and "undecided" not in warning
+
+
+def test_a_stack_the_generator_cannot_draw_is_excluded_not_a_benchmark_failure(pool, monkeypatch):
+    """Random stack k of a seed may have no feasible draw (seed 1, k = 21): that motion is counted as excluded
+    ("infeasible") and the benchmark goes on, instead of the SolverError ending the whole run."""
+    from task_recognition.bench import physics_family
+    from task_recognition.errors import SolverError
+
+    def no_feasible_draw(spec, pool):
+        raise SolverError("no feasible random stack")
+
+    monkeypatch.setattr(physics_family, "kinematic_motion", no_feasible_draw)
+    physics_family._KINEMATIC_CACHE.clear()
+    family = load_family("physics-nominal")
+    spec = next(s for s in family.specs(3, 1) if s.name.endswith("random 002"))
+    motion = family.build(spec, pool)
+    assert motion.excluded == "infeasible" and motion.truth == [] and motion.name == spec.name

@@ -32,7 +32,7 @@ from task_recognition.stack import JointLimitMode
 from ..errors import SolverError
 from ..pool import TaskPool
 from ..trajectory import JointTrajectory
-from .families import BenchMotion, MotionSpec
+from .families import BenchMotion, MotionSpec, infeasible_motion
 from .scenario_families import identifiable_motion
 
 POSTURE_COST_RANGE = (1e-3, 1e-1)  # QP weight of the posture task (the pool's tasks weigh 1-10)
@@ -41,14 +41,6 @@ VELOCITY_LIMIT_SCALE = 0.15  # share of the URDF's velocity limits (so that they
 MIN_LIMIT_SHARE = 0.05  # a bound is active on at least this share of the samples
 ENCODER_COUNTS = 2**17  # counts per revolution
 MAX_TRUTH_ATTEMPTS = 5  # sot_sim draws whose truth cannot be computed are redrawn this often
-
-
-def _infeasible(spec: MotionSpec, pool: TaskPool) -> BenchMotion:
-    """A motion whose draws all failed (none feasible): counted and listed as excluded, never scored."""
-    q = np.tile(pool.robot.q_reference, (2, 1))
-    trajectory = JointTrajectory(np.array([0.0, 0.005]), list(pool.robot.actuated_joints), q[:, pool.robot.root_nq:],
-                                 q[:, :7] if pool.robot.root_nq == 7 else None, source=spec.name)
-    return BenchMotion(spec.name, trajectory, [], {}, {}, excluded="infeasible")
 
 
 @dataclass(frozen=True)
@@ -79,7 +71,7 @@ class PinkFamily:
             if not options.switch or len({tuple(sorted(s)) for s in truth.segments}) > 1:
                 break  # (a switch that changes no segment's truth tests nothing)
         else:
-            return _infeasible(spec, pool)
+            return infeasible_motion(spec, pool)
         trajectory = resample(run.trajectory(pool.robot.actuated_joints, pool.robot.root_nq), self.sampling,
                               seed=int(spec.params["index"]))
         return BenchMotion(
@@ -130,7 +122,7 @@ class SotSimFamily:
                 return identifiable_motion(spec.name, run, pool, None)
             except SolverError:  # no feasible draw, or the stack diverges without one of its tasks (truth unknown)
                 continue
-        return _infeasible(spec, pool)
+        return infeasible_motion(spec, pool)
 
 
 SOT_POSTURE = SotSimFamily("sot_sim+posture", "sot_sim stack + lowest-priority posture level", random_posture=True)

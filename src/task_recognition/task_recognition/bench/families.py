@@ -27,6 +27,8 @@ import importlib
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import numpy as np
+
 from ..errors import ConfigError
 from ..pool import TaskPool
 from ..trajectory import JointTrajectory
@@ -57,6 +59,14 @@ class BenchMotion:
     switch_times_s: list[float] = field(default_factory=list)  # true stack switches (from first sample)
     truth_segments: list[list[str]] = field(default_factory=list)  # truth per constant stack, if switches
     info: dict[str, float] = field(default_factory=dict)  # per-motion measurements (e.g. physics tracking RMS)
+
+
+def infeasible_motion(spec: MotionSpec, pool: TaskPool) -> BenchMotion:
+    """A motion whose draws all failed (none feasible): counted and listed as excluded, never scored."""
+    q = np.tile(pool.robot.q_reference, (2, 1))
+    trajectory = JointTrajectory(np.array([0.0, 0.005]), list(pool.robot.actuated_joints), q[:, pool.robot.root_nq:],
+                                 q[:, :7] if pool.robot.root_nq == 7 else None, source=spec.name)
+    return BenchMotion(spec.name, trajectory, [], {}, {}, excluded="infeasible")
 
 
 class Family(Protocol):

@@ -24,7 +24,8 @@ import numpy as np
 
 from ..config import config_file
 from ..pool import TaskPool
-from .families import BenchMotion, MotionSpec
+from ..errors import SolverError
+from .families import BenchMotion, MotionSpec, infeasible_motion
 
 SERVO_SECTIONS = {"nominal": "physics, nominal servos", "soft": "physics, soft servos (upper body kp / 4)",
                   "stiff": "physics, stiff servos (kp × 4)"}
@@ -51,7 +52,10 @@ class PhysicsMotions:
         from sot_sim.physics import track_scenario
 
         key = json.dumps({k: v for k, v in spec.params.items() if k not in ("servos", "section")}, sort_keys=True)
-        run, kinematic = _cached_kinematic_motion(spec.seed, key, pool)
+        try:
+            run, kinematic = _cached_kinematic_motion(spec.seed, key, pool)
+        except SolverError:  # no feasible standing stack in the generator's attempts: counted, not scored
+            return infeasible_motion(spec, pool)
         tracked = track_scenario(run, pool.robot, str(spec.params["servos"]))
         translation, rotation = tracked.sole_motion["left_sole_link"]
         info = {"tracking_rms_rad": tracked.tracking_rms_rad, "left_sole_mm": 1e3 * translation,
