@@ -46,6 +46,29 @@ def test_first_sample_of_exact_data_gets_the_forward_change():
     assert delta[0] == pytest.approx(0.5 * (v[1] - v[0])) and delta[2] == pytest.approx(0.5 * (v[2] - v[1]))
 
 
+def test_a_sample_at_rest_has_no_discretisation_error():
+    """A motionless step is exact, also at the first sample: the forward change of a robot at rest until a task
+    enters is the task's onset jump, not an error of the forward difference."""
+    v = np.vstack([np.zeros((1, 3)), np.outer(np.exp(-np.arange(5.0)), [1.0, 2.0, 3.0])])
+    delta = step_change(Motion(np.arange(6.0), np.ones(6), np.zeros((6, 3)), v, np.zeros(3), np.zeros((3, 3)), False))
+    assert not delta[0].any() and delta[2] == pytest.approx(0.5 * (v[3] - v[2]))
+
+
+def test_a_motion_that_starts_after_a_long_rest_keeps_its_noise_floor_and_its_tasks(pool: TaskPool):
+    """Paper motion 2a after 1.4 s of exact rest (the rest is one control step of weight 1.4 s): ε stays a small
+    share of the motion and the true set is found. Before, δ_0 × 1.4 s (the onset jump) made ε larger than the
+    whole motion, nothing was selected, and the empty set was reported as explained (switch family, seed 1)."""
+    motion = load_family("paper").build(MotionSpec("paper", "motion 2a", 0, {"scenario": "2a"}), pool)
+    tr = motion.trajectory
+    rest = np.arange(1, 281) * 0.005
+    times = np.concatenate([tr.times_s[:1], tr.times_s[0] + rest, tr.times_s[1:] + rest[-1]])
+    positions = np.vstack([np.repeat(tr.positions[:1], 281, axis=0), tr.positions[1:]])
+    bases = None if tr.base_poses is None else np.vstack([np.repeat(tr.base_poses[:1], 281, axis=0), tr.base_poses[1:]])
+    result = recognize(JointTrajectory(times, list(tr.joint_names), positions, bases, source="2a after rest"), pool)
+    assert result.epsilon < 1e-3 * result.motion_norm
+    assert sorted(result.names) == sorted(motion.truth) and result.explained
+
+
 def test_quantised_encoders_add_an_error_term_that_float_encoders_do_not(pool: TaskPool):
     """Smoothed data: a smoothing-bias term always, a quantisation term only for encoders on a grid."""
     quantised = _bench_motion(pool, "quantised", 9).trajectory

@@ -72,20 +72,28 @@ def control_steps(motion: Motion) -> Motion:
 def step_change(motion: Motion) -> np.ndarray | None:
     """δ_t (T, nv): half the change of each velocity coordinate over one sample, the smaller in magnitude of the
     backward and forward changes (zero where they differ in sign: minmod), the forward one at the first sample
-    and the backward one at the last; None for smoothed (noisy) data.
+    and the backward one at the last; zero at samples at rest; None for smoothed (noisy) data.
 
     Where the motion is smooth, both changes are Δt q̈ and either is the first-order error of a forward
     difference; where the velocity has a kink — a bound that starts or stops holding a joint, a task entering
     the stack — one of them is the jump, which a forward difference from a controller at the publish rate does
-    not err by, and the smaller one is kept."""
+    not err by, and the smaller one is kept. A sample at rest (its velocity at round-off, as in
+    :func:`control_steps`) is exact: nothing moved over its step. This matters at the first sample, which has
+    no backward change to compare with: a robot at rest until a task enters is one long control step
+    (:func:`control_steps`) whose forward change is the task's onset jump, not an error of the data."""
     if motion.smoothed:
         return None
-    change = 0.5 * np.diff(motion.velocities, axis=0)  # (T-1, nv): change from t to t+1
+    v = motion.velocities
+    change = 0.5 * np.diff(v, axis=0)  # (T-1, nv): change from t to t+1
     if change.shape[0] == 0:
-        return np.zeros_like(motion.velocities)
+        return np.zeros_like(v)
     backward = np.vstack([change[:1], change])  # at t: change from t-1 to t (forward at t = 0)
     forward = np.vstack([change, change[-1:]])  # at t: change from t to t+1 (backward at the last sample)
-    return np.where(backward * forward > 0.0, np.sign(backward) * np.minimum(np.abs(backward), np.abs(forward)), 0.0)
+    delta = np.where(backward * forward > 0.0, np.sign(backward) * np.minimum(np.abs(backward), np.abs(forward)), 0.0)
+    speed = np.linalg.norm(v, axis=1)
+    at_rest = speed <= SAME_VELOCITY * float(np.sqrt(np.mean(speed**2)))
+    delta[at_rest] = 0.0
+    return delta
 
 
 @dataclass(frozen=True)
