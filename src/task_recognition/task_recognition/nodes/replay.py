@@ -307,12 +307,14 @@ class ReplayNode(Node):
                     if t_first is None:
                         t_first, wall_first = t_ns, time.monotonic()
                         for topic, data in pending_latched.items():
-                            self.played[topic].publisher.publish(data)
+                            if not _published(self.played[topic].publisher, data):
+                                return count, time.monotonic() - wall_first, ""
                             count += 1
                     delay = wall_first + (t_ns - t_first) * 1e-9 / rate - time.monotonic()
                     if delay > 0.0:
                         time.sleep(delay)
-                    played.publisher.publish(raw)
+                    if not _published(played.publisher, raw):
+                        return count, time.monotonic() - wall_first, ""
                     count += 1
         except BagError as err:
             damage = f"reading stopped ({err})"
@@ -320,6 +322,18 @@ class ReplayNode(Node):
         lost = "; ".join([damage] * bool(damage) + [", ".join(short) + " played (metadata.yaml counts)"] * bool(short))
         return count, time.monotonic() - wall_first, lost
 
+
+
+def _published(publisher, raw: bytes) -> bool:
+    """Publish ``raw``; False when the context was shut down (SIGINT) between the last check and the publish —
+    during the pacing sleep, say —, which ends the playback as the check would have (exit 0, no traceback)."""
+    try:
+        publisher.publish(raw)
+    except Exception:  # rclpy's RCLError "publisher's context is invalid"
+        if rclpy.ok():
+            raise
+        return False
+    return True
 
 
 def help_message() -> str:
