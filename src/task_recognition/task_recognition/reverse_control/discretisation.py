@@ -46,12 +46,17 @@ from ..trajectory import JointTrajectory, to_configurations
 SAME_VELOCITY = 1e-9  # relative to the RMS speed: consecutive velocities this close are one control step
 
 
+def _rms_speed(velocities: np.ndarray) -> float:
+    """RMS over the samples of ‖q̇_t‖: the scale of "at round-off" (:data:`SAME_VELOCITY`)."""
+    return float(np.sqrt(np.mean(np.sum(velocities**2, axis=1))))
+
+
 def control_steps(motion: Motion) -> Motion:
     """``motion`` with each run of equal consecutive velocities reduced to its first sample (exact data only)."""
     if motion.smoothed or motion.n_samples < 3:
         return motion
     v = motion.velocities
-    rms = float(np.sqrt(np.mean(np.sum(v**2, axis=1))))
+    rms = _rms_speed(v)
     if rms == 0.0:
         return motion
     change = np.linalg.norm(np.diff(v, axis=0), axis=1) > SAME_VELOCITY * rms
@@ -90,8 +95,7 @@ def step_change(motion: Motion) -> np.ndarray | None:
     backward = np.vstack([change[:1], change])  # at t: change from t-1 to t (forward at t = 0)
     forward = np.vstack([change, change[-1:]])  # at t: change from t to t+1 (backward at the last sample)
     delta = np.where(backward * forward > 0.0, np.sign(backward) * np.minimum(np.abs(backward), np.abs(forward)), 0.0)
-    speed = np.linalg.norm(v, axis=1)
-    at_rest = speed <= SAME_VELOCITY * float(np.sqrt(np.mean(speed**2)))
+    at_rest = np.linalg.norm(v, axis=1) <= SAME_VELOCITY * _rms_speed(v)
     delta[at_rest] = 0.0
     return delta
 
