@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 NOISE_FLOOR_SIGMAS = 5.0  # a joint's speed counts only this many standard deviations above its noise
-DIRECT_SPEED_SAMPLES = 4  # batches of at most this many new samples get one direct fit per sample
+DIRECT_SPEED_CELLS = 20_000  # batches whose (new samples × window) is at most this get direct fits (no prefix sums)
 ONSET_NOISE_SIGMAS = 4.0  # a sample has left the rest once a joint is farther than this many σ of the rest noise
 ONSET_FLOOR_RAD = 1e-7  # ... and farther than this (noise-free data) [rad]
 
@@ -26,7 +26,7 @@ def window_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, wind
     ``NOISE_FLOOR_SIGMAS · σ_j / sqrt(Σ (t_k - t̄)²)`` (the slope's own standard deviation times that).
     """
     starts = np.searchsorted(times, times[first_new:] - window_s - 1e-9, side="left")
-    if times.size - first_new <= DIRECT_SPEED_SAMPLES:  # a few new samples: one direct fit each is cheaper
+    if (times.size - first_new) * (times.size - starts[0]) <= DIRECT_SPEED_CELLS:  # a live stream's batches
         return _direct_speeds(times, positions, first_new, starts, window_s, noise)
     t = times - times[-1]
     q = positions - positions[0]
@@ -52,23 +52,21 @@ def window_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, wind
 
 def _direct_speeds(times: np.ndarray, positions: np.ndarray, first_new: int, starts: np.ndarray,
                    window_s: float, noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`window_speeds` by one least-squares fit per new sample (no prefix sums)."""
-    count = times.size - first_new
-    speeds, covered = np.zeros(count), np.zeros(count, dtype=bool)
-    for k in range(count):
-        end, start = first_new + k + 1, int(starts[k])
-        t = times[start:end]
-        if end - start < 3 or t[-1] - t[0] < 0.9 * window_s:
-            continue
-        dt = t - t.mean()
-        denom = float(dt @ dt)
-        if denom > 0.0:
-            covered[k] = True
-            slopes = np.abs(dt @ positions[start:end]) / denom
-            if noise is not None:
-                slopes = np.where(slopes > NOISE_FLOOR_SIGMAS * noise / np.sqrt(denom), slopes, 0.0)
-            speeds[k] = float(np.max(slopes))
-    return speeds, covered
+    """:func:`window_speeds` by one centred least-squares fit per new sample, all at once: a (new, window) matrix
+    of the centred stamps of each sample's window (no prefix sums: a few array operations in all)."""
+    low = int(starts[0])
+    ends = np.arange(first_new + 1, times.size + 1)  # exclusive end of each new sample's window
+    t = times[low:] - times[-1]
+    inside = (np.arange(low, times.size) >= starts[:, None]) & (np.arange(low, times.size) < ends[:, None])
+    n = (ends - starts).astype(float)
+    centred = np.where(inside, t - (inside @ t / n)[:, None], 0.0)  # (new, M - low)
+    denom = np.einsum("ij,ij->i", centred, centred)
+    covered = (n >= 3) & (times[first_new:] - times[starts] >= 0.9 * window_s) & (denom > 0.0)
+    denom = np.where(covered, denom, 1.0)
+    slopes = np.abs(centred @ positions[low:]) / denom[:, None]
+    if noise is not None:
+        slopes = np.where(slopes > NOISE_FLOOR_SIGMAS * noise / np.sqrt(denom)[:, None], slopes, 0.0)
+    return np.where(covered, slopes.max(axis=1), 0.0), covered
 
 
 def onset_index(positions: np.ndarray) -> int:

@@ -28,6 +28,7 @@ class PartialSamples:
         self.tolerance_ns = int(tolerance_ns)
         self._stamps: list[int] = []  # sorted
         self._rows: dict[int, np.ndarray] = {}  # stamp -> positions (width,), NaN = not given yet
+        self._whole: set[int] = set()  # stamps opened with every column (complete without a NaN test)
 
     def __len__(self) -> int:
         return len(self._stamps)
@@ -41,10 +42,11 @@ class PartialSamples:
 
     def row(self, stamp_ns: int) -> np.ndarray:
         """The held sample of this exact stamp (modified in place by callers that fill it joint by joint)."""
+        self._whole.discard(stamp_ns)
         return self._rows[stamp_ns]
 
     def is_complete(self, stamp_ns: int) -> bool:
-        return not np.isnan(self._rows[stamp_ns]).any()
+        return stamp_ns in self._whole or not np.isnan(self._rows[stamp_ns]).any()
 
     def overlaps(self, stamp_ns: int, columns: np.ndarray) -> bool:
         """Whether the held sample of this stamp already has one of these joints."""
@@ -71,6 +73,8 @@ class PartialSamples:
         row = np.empty(self.width) if complete else np.full(self.width, np.nan)
         if columns is not None:
             row[columns] = values
+        if complete:
+            self._whole.add(stamp_ns)
         self._rows[stamp_ns] = row
         bisect.insort(self._stamps, stamp_ns)
         return row
@@ -81,6 +85,7 @@ class PartialSamples:
     def widen(self, extra: int) -> None:
         """The joint set grew by ``extra`` joints (appended): held samples lack them."""
         self.width += extra
+        self._whole.clear()
         for stamp_ns, row in self._rows.items():
             self._rows[stamp_ns] = np.concatenate([row, np.full(extra, np.nan)])
 
@@ -88,6 +93,7 @@ class PartialSamples:
         """Drop every held sample (and change the width)."""
         self._stamps.clear()
         self._rows.clear()
+        self._whole.clear()
         if width is not None:
             self.width = width
 
@@ -102,4 +108,5 @@ class PartialSamples:
             if not complete and waits is not None and waits(stamp_ns):
                 return
             self._stamps.pop(0)
+            self._whole.discard(stamp_ns)
             yield stamp_ns, self._rows.pop(stamp_ns), complete

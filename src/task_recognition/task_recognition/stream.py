@@ -123,6 +123,11 @@ class StreamSession:
         self.intake.message(stamp_ns, names, positions, now_s)
         self._feed_if_due()
 
+    def reject_message(self, why: str) -> None:
+        """A joint message that could not be read at all (``why``): counted as rejected, with a notice."""
+        self.stats.messages += 1
+        self.intake.reject(why)
+
     def base_pose(self, stamp_ns: int, pose: Sequence[float], now_s: float) -> None:
         """One base placement ``[x, y, z, qx, qy, qz, qw]`` stamped ``stamp_ns`` [ns]; arrival [s]."""
         self._tick(now_s)

@@ -80,13 +80,13 @@ class StreamIntake:
         key = tuple(names)
         positions = np.asarray(positions, dtype=float)
         if not key:
-            self._reject("no joint names")
+            self.reject("no joint names")
             return
         if positions.shape != (len(key),):
-            self._reject(f"{len(key)} names but {positions.size} positions")
+            self.reject(f"{len(key)} names but {positions.size} positions")
             return
-        if not np.all(np.isfinite(positions)):
-            self._reject("non-finite position")
+        if not np.isfinite(positions).all():
+            self.reject("non-finite position")
             return
         if self._stamped is None:
             self._set_stamped(stamp_ns != 0)
@@ -113,7 +113,8 @@ class StreamIntake:
         self._stamped = stamped
         self._held.tolerance_ns = int((self.params.merge_tolerance_s if stamped else self.params.reorder_window_s) * NS)
 
-    def _reject(self, why: str) -> None:
+    def reject(self, why: str) -> None:
+        """A malformed message (``why``): dropped, counted, noticed."""
         self.stats.rejected += 1
         self.sink.notice("warn", f"{self.source}: message ignored: {why}", "rejected")
 
@@ -167,7 +168,7 @@ class StreamIntake:
             self._drop_restart_candidate()  # the stream went on in its old run: the candidate was just late
         layout = self._layout(key)
         if layout is None:
-            self._reject("duplicated joint names")
+            self.reject("duplicated joint names")
             return
         columns, complete = layout
         self._place(stamp_ns, columns, positions, complete)
@@ -197,6 +198,8 @@ class StreamIntake:
     def _release(self, upto_ns: int | None) -> None:
         """Hand on the held samples stamped at or before ``upto_ns`` (all if None), in stamp order. A sample still
         waiting for a part blocks the ones after it until ``merge_wait_s`` of newer stamps have come."""
+        if not len(self._held) or (upto_ns is not None and self._held.oldest > upto_ns):
+            return  # nothing held that old
         give_up = None if upto_ns is None or self._newest_ns is None else \
             self._newest_ns - int(self.params.merge_wait_s * NS)
         if self._released_ns is None and give_up is not None and len(self._held) and self._held.oldest > give_up:

@@ -25,7 +25,9 @@ Outputs (results reliable + transient_local):
   pool needs missing) and for each flagged result; once a second the stream's counters (samples received,
   lost, late, incomplete), WARN while samples go missing.
 
-Callbacks run on one executor thread (rclpy's EventsExecutor); analyses run in a worker process
+JointStates are taken serialized (``raw``) and read by :class:`~task_recognition.joint_state_cdr.JointStateReader`
+(rclpy's own deserialisation for what it does not read): an rclpy message object per sample cost more than the
+whole stream handling at 1 kHz. Callbacks run on one executor thread (rclpy's EventsExecutor); analyses run in a worker process
 (:mod:`task_recognition.analysis_worker`), so samples keep being read, at 1 kHz, during an analysis.
 """
 
@@ -40,6 +42,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -47,6 +50,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..config import resolve_config_path
 from ..errors import ConfigError, TaskRecognitionError
+from ..joint_state_cdr import CdrError, JointStateReader
 from ..messages import pose_to_xyzquat, stamp_to_ns
 from ..pool import load_pool
 from .. import analysis_worker
@@ -142,6 +146,7 @@ class RecognizerNode(Node):
         self.get_logger().info(f"task pool {pool_path}: {', '.join(self.pool.names)}")
         self.source = self.resolve_topic_name("joint_states")
         self.session = self._new_session()
+        self._reader = JointStateReader()
         self._worker = analysis_worker.start(pool_path)  # one process: analyses never stall the intake
         self._publisher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="results")  # waits for the worker
         self._logged: dict[str, float] = {}
@@ -153,7 +158,8 @@ class RecognizerNode(Node):
         qos = stream_qos(self.values["queue_depth"])
         if self.values["use_base_pose"]:  # first: sources wait for joint_states subscribers, then publish both
             self.create_subscription(PoseStamped, "base_pose", self._on_base_pose, qos)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state, qos)
+        # raw: the serialized message, read by JointStateReader (an rclpy message object costs more than the intake)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state, qos, raw=True)
         self.detected_pub = self.create_publisher(DiagnosticArray, "~/detected_tasks", LATCHED_QOS)
         self.report_pub = self.create_publisher(String, "~/report", LATCHED_QOS)
         self.segments_pub = self.create_publisher(DiagnosticArray, "~/segments", SEGMENT_QUEUE_DEPTH)
@@ -184,8 +190,18 @@ class RecognizerNode(Node):
             self.get_logger().info("stream parameters changed: buffer restarted")
 
     # ------------------------------------------------------------------------------------------ stream
-    def _on_joint_state(self, msg: JointState) -> None:
-        self.session.joint_state(stamp_to_ns(msg.header.stamp), msg.name, msg.position, time.time())
+    def _on_joint_state(self, raw: bytes) -> None:
+        try:
+            stamp_ns, names, positions = self._reader.read(raw)
+        except CdrError:  # an encoding the reader does not handle: the middleware's own deserialisation
+            try:
+                msg = deserialize_message(raw, JointState)
+            except Exception as err:  # noqa: BLE001 - a node logs and keeps running
+                self.session.reject_message(f"cannot deserialize ({type(err).__name__}: {err})")
+                self._handle(self.session.take_events())
+                return
+            stamp_ns, names, positions = stamp_to_ns(msg.header.stamp), msg.name, msg.position
+        self.session.joint_state(stamp_ns, names, positions, time.time())
         self._handle(self.session.take_events())
 
     def _on_base_pose(self, msg: PoseStamped) -> None:
