@@ -14,6 +14,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Callable
 
 from .pool import TaskPool, load_pool
 from .results import RecognitionResult
@@ -52,8 +53,9 @@ def analyze(trajectory: JointTrajectory, options: RecognitionOptions,
     return result, time.perf_counter() - started, step
 
 
-def start(pool_path: Path) -> ProcessPoolExecutor:
-    """One worker process (spawned: a fresh interpreter, nothing of the parent's threads) with the pool loaded.
+def start(pool_path: Path, on_ready: Callable[[int], None] | None = None) -> ProcessPoolExecutor:
+    """One worker process (spawned: a fresh interpreter, nothing of the parent's threads) with the pool loaded;
+    ``on_ready(pid)`` is called (from the executor's thread) once it has loaded it.
 
     The process is started now, not at the first analysis (the executor starts it at its first task): its
     imports and pool loading (seconds on a busy machine) would otherwise delay the first motion's result and
@@ -61,5 +63,7 @@ def start(pool_path: Path) -> ProcessPoolExecutor:
     """
     executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"), initializer=load,
                                    initargs=(str(pool_path),))
-    executor.submit(int)  # a no-op task: starts the process and its initializer
+    started = executor.submit(os.getpid)  # a no-op task: starts the process and its initializer
+    if on_ready is not None:
+        started.add_done_callback(lambda future: on_ready(future.result()) if not future.exception() else None)
     return executor

@@ -4,7 +4,8 @@ process over real DDS, watched by a listener in this process.
 What is measured, on the recognizer process only (``/proc``: Linux):
 
 * ``cpu_share``: its CPU time (user + system, every thread, its analysis process included: intake,
-  segmentation, analyses) over the wall time of the stream, as a share of one core;
+  segmentation, analyses) over the wall time of the stream, as a share of one core; the stream starts once
+  the recognizer is up (its analysis process has loaded the pool), so its start-up is not counted;
 * ``rss_mb``: its resident memory at given minutes of the stream;
 * ``received``: JointState messages it took in; ``lost``: samples published but never handed to its segmenter
   (dropped in the middleware, late, incomplete: published − its ``samples`` counter);
@@ -27,6 +28,7 @@ from ..processes import NodeProcess, node_command, ros_environment
 
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 RESULT_GRACE_S = 15.0  # after the stream ends, results may still come for this long
+READY_TIMEOUT_S = 180.0  # the recognizer's start (imports, pool, analysis process) on a loaded machine
 
 
 def _stat(pid: int) -> list[str]:
@@ -116,6 +118,19 @@ class LiveRun:
         return np.array([(r.arrival_ns - index[r.end_ns]) * 1e-6 for r in self.results if r.end_ns in index])
 
 
+def _wait_until_ready(recognizer: NodeProcess) -> None:
+    """Until the recognizer's analysis process has loaded the pool: the stream starts then, so that the measured
+    CPU is the recognizer's at work, not its start-up (seconds of imports, once per run of the node)."""
+    from ..nodes.recognizer import WORKER_READY
+
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while WORKER_READY not in recognizer.text():
+        if not recognizer.running() or time.monotonic() > deadline:
+            msg = f"live benchmark: the recognizer did not get ready:\n{recognizer.tail()}"
+            raise RuntimeError(msg)
+        time.sleep(0.2)
+
+
 def run_live(rate_hz: float, seconds: float, domain: int | None = None, marks_min: tuple[float, ...] = (),
              recognizer_args: tuple[str, ...] = (), progress=None) -> LiveRun:
     """Stream ``seconds`` of paper motions at ``rate_hz`` into a recognizer; measure it."""
@@ -165,6 +180,7 @@ def run_live(rate_hz: float, seconds: float, domain: int | None = None, marks_mi
     rss: dict[float, float] = {}
     try:
         recognizer.start(env)
+        _wait_until_ready(recognizer)
         source.start(env)
         schedule_file = work / "schedule.json"
         while not schedule_file.is_file():  # written when the stream starts

@@ -72,6 +72,7 @@ LOG_THROTTLE_S = 5.0  # a repeated warning of one kind is logged at most this of
 POLL_PERIOD_S = 0.05  # stream session timer (timeouts, held samples)
 STATS_PERIOD_S = 1.0  # stream counters on /diagnostics
 SEGMENT_QUEUE_DEPTH = 100  # ~/segments messages kept for a slow subscriber
+WORKER_READY = "analysis process ready"  # logged once the analysis process has loaded the pool
 
 SPECS = [
     ParamSpec("pool_file", str, "task pool YAML; a relative path is looked up in the current directory, then in "
@@ -147,7 +148,7 @@ class RecognizerNode(Node):
         self.source = self.resolve_topic_name("joint_states")
         self.session = self._new_session()
         self._reader = JointStateReader()
-        self._worker = analysis_worker.start(pool_path)  # one process: analyses never stall the intake
+        self._worker = analysis_worker.start(pool_path, self._worker_ready)  # one process: never stalls the intake
         self._publisher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="results")  # waits for the worker
         self._logged: dict[str, float] = {}
         self._pending: list[Future] = []
@@ -171,6 +172,9 @@ class RecognizerNode(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.get_logger().info(f"listening on {self.source}; results on {self.detected_pub.topic_name} and "
                                f"{self.report_pub.topic_name}; method {self.values['method']}")
+
+    def _worker_ready(self, pid: int) -> None:
+        self.get_logger().info(f"{WORKER_READY} (pid {pid})")
 
     def _new_session(self) -> StreamSession:
         return StreamSession(stream_params(self.values), segmentation_params(self.values), source=self.source,
@@ -254,7 +258,7 @@ class RecognizerNode(Node):
         except BrokenProcessPool:
             self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: the analysis "
                                     "process died; starting a new one")
-            self._worker = analysis_worker.start(self.pool_path)
+            self._worker = analysis_worker.start(self.pool_path, self._worker_ready)
             return False, "analysis failed: the analysis process died"
         except Exception as err:  # noqa: BLE001 - a node logs and keeps running
             self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: "
