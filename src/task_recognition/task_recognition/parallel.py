@@ -152,10 +152,11 @@ def run_all(
                 bar.update(1)
                 yield result
             return
-        from dask.distributed import as_completed
-
         modules = [name for name in (function.__module__, *preload) if name != "__main__"]
         with dask_client(min(jobs, len(items)), scheduler, modules) as client:
+            # imported here: before, this process's Dask import (~0.6 s) delayed the forkserver's start
+            from dask.distributed import as_completed
+
             futures = client.map(function, items, *[[a] * len(items) for a in args], pure=False)
             index = {future.key: k for k, future in enumerate(futures)}
             done: dict[int, Any] = {}
