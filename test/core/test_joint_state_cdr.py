@@ -76,3 +76,20 @@ def test_what_the_reader_cannot_read_is_refused_not_misread() -> None:
     huge[offset:offset + 4] = (10**6).to_bytes(4, "little")
     with pytest.raises(CdrError):
         JointStateReader().read(bytes(huge))
+
+
+def test_node_reads_what_the_reader_refuses_with_rclpy() -> None:
+    """The recognizer's conversion of a raw JointState falls back to rclpy's deserialisation when the reader
+    refuses the bytes (an encoding it does not read), with the same fields; bytes that are no JointState raise."""
+    from task_recognition.nodes.conversions import joint_state_fields
+
+    class Refusing(JointStateReader):
+        def read(self, raw):
+            raise CdrError("not read here")
+
+    raw = serialization.serialize_message(_message(7, 8, "", ["a", "b"], [0.5, -0.5], [1.0]))
+    assert joint_state_fields(raw, JointStateReader())[:2] == (7_000_000_008, ("a", "b"))
+    stamp_ns, names, positions = joint_state_fields(raw, Refusing())
+    assert (stamp_ns, list(names), list(positions)) == (7_000_000_008, ["a", "b"], [0.5, -0.5])
+    with pytest.raises(Exception):  # noqa: B017, PT011 - whatever rclpy raises: the node counts it as rejected
+        joint_state_fields(b"\x00\x07\x00\x00garbage", Refusing())

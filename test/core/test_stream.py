@@ -295,6 +295,9 @@ def test_duplicated_joint_names_and_mismatched_sizes_are_rejected_and_counted() 
     assert session.stats.rejected == 3
     texts = [e.text for e in session.take_events() if isinstance(e, Notice)]
     assert any("duplicated" in t for t in texts) and any("2 names but 1 positions" in t for t in texts)
+    session.reject_message("cannot deserialize (bytes of another type)")  # what the node could not read at all
+    assert (session.stats.rejected, session.stats.messages) == (4, 4)
+    assert any("cannot deserialize" in e.text for e in session.take_events() if isinstance(e, Notice))
 
 
 # ------------------------------------------------------------------------------------------ properties

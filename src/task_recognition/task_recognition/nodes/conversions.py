@@ -10,9 +10,11 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from ..bag_format import WORLD_FRAME
+from ..joint_state_cdr import CdrError, JointStateReader
 from ..messages import ns_to_sec_nanosec, poses_to_array, set_pose, stamp_to_ns
 from ..results import RecognitionResult
 
@@ -32,6 +34,16 @@ def header_stamp_ns(msg: Any) -> int:
 
 
 # --------------------------------------------------------------------------------------------- incoming
+def joint_state_fields(raw: bytes, reader: JointStateReader) -> tuple[int, Sequence[str], Any]:
+    """(stamp [ns], names, positions) of a serialized ``sensor_msgs/JointState``: read by ``reader``, or, in an
+    encoding it does not read, by rclpy's deserialisation (which raises on bytes that are no JointState)."""
+    try:
+        return reader.read(raw)
+    except CdrError:
+        msg = deserialize_message(raw, JointState)
+        return stamp_to_ns(msg.header.stamp), msg.name, msg.position
+
+
 def pose_array_poses(msg: PoseArray) -> np.ndarray:
     """``geometry_msgs/PoseArray`` → (B, 7) ``[x, y, z, qx, qy, qz, qw]`` (NaN rows kept: occluded bodies)."""
     return poses_to_array(msg.poses)

@@ -42,7 +42,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -50,7 +49,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..config import resolve_config_path
 from ..errors import ConfigError, TaskRecognitionError
-from ..joint_state_cdr import CdrError, JointStateReader
+from ..joint_state_cdr import JointStateReader
 from ..messages import pose_to_xyzquat, stamp_to_ns
 from ..pool import load_pool
 from .. import analysis_worker
@@ -59,7 +58,7 @@ from ..results import Method, RecognitionResult, SegmentResult
 from ..robot import RobotModel
 from ..segmentation import SegmentationParams
 from ..stream import MotionReady, MotionRefused, Notice, StreamParams, StreamSession
-from .conversions import OK, WARN, ns_to_stamp, result_caveat, result_flagged, result_to_diagnostics, status_array
+from .conversions import OK, WARN, joint_state_fields, ns_to_stamp, result_caveat, result_flagged, result_to_diagnostics, status_array
 from .markers import result_marker_array
 from .parameters import ParamSpec, declare_parameters, help_text
 from .qos import LATCHED_QOS, stream_qos
@@ -196,15 +195,11 @@ class RecognizerNode(Node):
     # ------------------------------------------------------------------------------------------ stream
     def _on_joint_state(self, raw: bytes) -> None:
         try:
-            stamp_ns, names, positions = self._reader.read(raw)
-        except CdrError:  # an encoding the reader does not handle: the middleware's own deserialisation
-            try:
-                msg = deserialize_message(raw, JointState)
-            except Exception as err:  # noqa: BLE001 - a node logs and keeps running
-                self.session.reject_message(f"cannot deserialize ({type(err).__name__}: {err})")
-                self._handle(self.session.take_events())
-                return
-            stamp_ns, names, positions = stamp_to_ns(msg.header.stamp), msg.name, msg.position
+            stamp_ns, names, positions = joint_state_fields(raw, self._reader)
+        except Exception as err:  # noqa: BLE001 - a node logs and keeps running
+            self.session.reject_message(f"cannot deserialize ({type(err).__name__}: {err})")
+            self._handle(self.session.take_events())
+            return
         self.session.joint_state(stamp_ns, names, positions, time.time())
         self._handle(self.session.take_events())
 
