@@ -10,6 +10,12 @@ three fields it uses from them with :class:`JointStateReader`:
 * the positions are a NumPy view of the message's doubles;
 * velocities, efforts and the frame id are not read.
 
+Why not a library's reader: per 32-joint message (process CPU, 20k messages, one process, 18 Dec), rclpy's
+``deserialize_message`` takes 18 µs and rosbags' ``Typestore.deserialize_cdr`` 35 µs (it also refuses the
+bytes rclpy hands over, whose tail carries the middleware's padding, unless they are cut to the message's own
+size); this reader takes 3 µs. At 1 kHz that difference is 1.5 % to 3 % of a core, against a 25 % budget for
+the whole intake.
+
 The layout is OMG CDR (XCDR1, as ``rmw_fastrtps`` and ``rmw_cyclonedds`` send it), little or big endian, after
 the 4-byte encapsulation header; alignment is relative to the end of that header::
 
