@@ -117,3 +117,47 @@ def test_mocap_chain_sot_sim_mocap_sim_mocap_ik_recognizer_gives_the_scenario_ta
         assert arrived, logs
         names = sorted(s.name for s in ros.messages["/mocap/recognizer/detected_tasks"][-1].status)
         assert names == ["com", "right_grab", "two_feet"], logs
+
+
+def test_a_robot_standing_still_is_reported_at_rest_on_every_output(ros_env: dict, tmp_path: Path, repo_root: Path) -> None:
+    """2 s of one posture (no joint moves) analysed through ~/analyze: the answer says the robot was at rest, the
+    JSON report has ``"at_rest": true`` and no task, ~/segments one segment at rest with no task status, and
+    /diagnostics an OK "robot at rest" status — not a WARN "not explained"."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from task_recognition.bag import read_trajectory
+    from task_recognition.nodes.conversions import ns_to_stamp
+    from task_recognition.nodes.qos import stream_qos
+    from task_recognition.results import AT_REST_NOTE
+
+    posture = read_trajectory(repo_root / "bags" / "paper" / "motion_2a").slice(0, 1)
+    recognizer = start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log",
+                            ros_args=["-p", "auto_analyze:=false", "-p", "use_base_pose:=false"])
+    with listener(ros_env) as ros, nodes(recognizer):
+        ros.subscribe(String, "/recognizer/report", _qos())
+        ros.subscribe(DiagnosticArray, "/recognizer/segments", 10)
+        ros.subscribe(DiagnosticArray, "/diagnostics", 100)
+        publisher = ros.node.create_publisher(JointState, "/joint_states", stream_qos(1000))
+        log = tmp_path / "recognizer.log"
+        assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1, 20.0), log.read_text()
+        for k in range(400):  # 2 s at 200 Hz
+            msg = JointState(name=list(posture.joint_names), position=[float(v) for v in posture.positions[0]])
+            msg.header.stamp = ns_to_stamp(1_700_000_000_000_000_000 + k * 5_000_000)
+            publisher.publish(msg)
+            ros.spin_for(0.001)
+        ros.spin_for(1.0)
+        response = ros.call(Trigger, "/recognizer/analyze", Trigger.Request(), timeout_s=20.0)
+        assert response is not None and response.success and "at rest" in response.message, log.read_text()[-1500:]
+        assert ros.spin_until(lambda: bool(ros.messages["/recognizer/report"]) and bool(ros.messages["/recognizer/segments"]), 10.0)
+        report = json.loads(ros.messages["/recognizer/report"][-1].data)
+        assert report["at_rest"] is True and report["tasks"] == [] and report["explained"] is True
+        segment = ros.messages["/recognizer/segments"][-1]
+        assert len(segment.status) == 1 and status_values(segment.status[0])["at_rest"] == "true"
+        assert segment.status[0].level == DiagnosticStatus.OK
+        assert ros.spin_until(lambda: any(s.message == AT_REST_NOTE for m in ros.messages["/diagnostics"] for s in m.status), 5.0)
+        at_rest = [s for m in ros.messages["/diagnostics"] for s in m.status if s.message == AT_REST_NOTE]
+        assert all(s.level == DiagnosticStatus.OK for s in at_rest)
+        assert not any("not explained" in s.message for m in ros.messages["/diagnostics"] for s in m.status)

@@ -17,7 +17,7 @@ from .config import config_file
 from .errors import ConfigError
 from .pool import TaskPool, load_pool
 from .recording import analyze_recording
-from .results import Method, RecognitionResult
+from .results import AT_REST_NOTE, Method, RecognitionResult
 from .reverse_control import RecognitionOptions
 from .segmentation import SegmentationParams
 
@@ -101,7 +101,9 @@ def format_table(result: RecognitionResult, truth: dict | None) -> str:
         f"ε = {result.epsilon:.3g}, residual after each projection: "
         + ", ".join(f"{r:.3g}" for r in result.residual_norms)
     )
-    if not result.explained:
+    if result.at_rest:
+        verdict += f"\n{AT_REST_NOTE}"
+    elif not result.explained:
         verdict += f"\nmotion not explained by the pool ({result.unexplained_share:.1%} left)"
     notes = "".join(f"\nwarning: {line}" for line in result.warnings)
     return header + "\n" + "\n".join(lines) + verdict + notes

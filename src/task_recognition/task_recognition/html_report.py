@@ -32,7 +32,7 @@ from .markers import Marker, result_markers, support_marker, task_label
 from .palette import hex_colour, task_colours
 from .plots import DPI, _pyplot, result_figures
 from .pool import TaskPool
-from .results import DetectedTask, RecognitionResult
+from .results import AT_REST_NOTE, DetectedTask, RecognitionResult
 from .scene3d import MarkerTrack, animation_frames, record_scene
 from .trajectory import JointTrajectory, to_configurations
 
@@ -187,6 +187,8 @@ def _tasks_table(tasks: list[DetectedTask], colours: dict) -> str:
 
 
 def _verdict(result: RecognitionResult) -> str:
+    if result.at_rest:
+        return f'<div class="verdict ok" id="verdict">{html.escape(AT_REST_NOTE)}</div>'
     if result.explained:
         text = f"motion explained by the pool ({100 * result.unexplained_share:.2g} % left, below ε)"
         return f'<div class="verdict ok" id="verdict">{html.escape(text)}</div>'
@@ -200,13 +202,20 @@ def _segments_table(result: RecognitionResult) -> str:
     rows = "".join(
         f"<tr><td class=num>{k}</td><td class=num>{s.start_s:.3f}</td><td class=num>{s.end_s:.3f}</td>"
         f"<td>{html.escape(', '.join(task_label(t) for t in s.result.tasks)) or '—'}</td>"
-        f"<td>{'yes' if s.result.explained else 'no (%.1f %% left)' % (100 * s.result.unexplained_share)}</td></tr>"
+        f"<td>{_segment_verdict(s.result)}</td></tr>"
         for k, s in enumerate(result.segments)
     )
     return (
         "<h2>Segments</h2><table id=segments><tr><th>#</th><th>start [s]</th><th>end [s]</th><th>tasks</th>"
         f"<th>explained</th></tr>{rows}</table>"
     )
+
+
+def _segment_verdict(result: RecognitionResult) -> str:
+    """The "explained" cell of a segment: at rest, yes, or no with the share left."""
+    if result.at_rest:
+        return "at rest"
+    return "yes" if result.explained else "no (%.1f %% left)" % (100 * result.unexplained_share)
 
 
 def render_report(

@@ -20,6 +20,7 @@ import pinocchio as pin
 from scipy.signal import savgol_coeffs, savgol_filter
 
 from .errors import TrajectoryError
+from .joint_speed import ONSET_FLOOR_RAD
 from .robot import RobotModel
 from .trajectory import JointTrajectory, to_configurations
 
@@ -33,6 +34,7 @@ NOISE_ORDER = 5  # its order: a cubic reads the curvature of short exact motions
 SMOOTHING_WINDOWS_S = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)  # candidate Savitzky–Golay windows [s]
 SMOOTHING_ORDER = 3
 NOISE_TO_MOTION = 0.02  # the window is the shortest whose velocity-noise energy is below this share of the motion
+REST_NOISE_RATIO = 2.0  # a coordinate at rest spreads (variance about its mean) less than this many times its noise
 
 
 @dataclass
@@ -48,6 +50,7 @@ class Motion:
         velocity_noise_cov: estimated covariance of the velocity noise (nv, nv).
         smoothed: whether Savitzky–Golay smoothing was used (noisy data).
         smoothing_window: its window [samples] (0 for exact data).
+        at_rest: no joint moved beyond its noise floor (:func:`at_rest`): there is no motion to explain.
     """
 
     times_s: np.ndarray
@@ -58,6 +61,7 @@ class Motion:
     velocity_noise_cov: np.ndarray
     smoothed: bool
     smoothing_window: int = 0
+    at_rest: bool = False
 
     @property
     def n_samples(self) -> int:
@@ -81,6 +85,7 @@ class Motion:
             self.velocity_noise_cov,
             self.smoothed,
             self.smoothing_window,
+            self.at_rest,
         )
 
     def motion_norm(self) -> float:
@@ -122,6 +127,17 @@ def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
     quiet = np.percentile(np.abs(residual), 25, axis=0) / (QUARTILE_OF_ABS_NORMAL * np.sqrt(1.0 - h0))
     cov = residual.T @ residual / (residual.shape[0] * (1.0 - h0))
     return PositionNoise(sigma, cov, quiet)
+
+
+def at_rest(xi: np.ndarray, sigma: np.ndarray, mask: np.ndarray) -> bool:
+    """Whether tangent coordinates ``xi`` (T, nv) of position noise ``sigma`` (nv,) show no motion: every
+    controlled coordinate (``mask``) spreads about its mean by less than its noise, its variance below
+    :data:`REST_NOISE_RATIO` σ² + :data:`~task_recognition.joint_speed.ONSET_FLOOR_RAD`² (the floor of
+    noise-free data, as for a motion's onset). A ramp of amplitude A has variance A²/12: a joint that moves by
+    more than ~5 σ (or ~5e-7 rad on exact data) is moving; the variance of pure noise about its mean stays
+    within a few √(2/T) of σ² (T ≥ 33 samples, the least the noise estimate needs)."""
+    spread = np.var(xi, axis=0)
+    return bool(np.all(spread * mask <= REST_NOISE_RATIO * sigma**2 + ONSET_FLOOR_RAD**2))
 
 
 def encoder_quanta(trajectory: JointTrajectory) -> np.ndarray:
@@ -214,4 +230,5 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
         velocity_noise_cov = noise.cov * np.outer(mask, mask) * gain**2
         smoothed = True
     velocities = velocities * robot.controlled_mask
-    return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed, window)
+    rest = at_rest(xi, sigma_q, robot.controlled_mask)
+    return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed, window, rest)

@@ -9,6 +9,9 @@ from typing import Any
 import numpy as np
 
 
+AT_REST_NOTE = "robot at rest: no joint moved beyond its noise floor, no task to recognise"
+
+
 class Method(str, Enum):
     """Task-selection methods: Alg. 1 as published, or this project's robust variant."""
 
@@ -84,7 +87,9 @@ class RecognitionResult:
     repaired, dropped or doubtful in the input or the answer. ``regularisation`` describes the posture /
     regularisation task accounted for (never one of ``tasks``), or None. ``segments`` holds one result per
     constant stack or per motion of a recording, times from the recording's first sample; when there are
-    segments, ``tasks`` is their union.
+    segments, ``tasks`` is their union. ``at_rest``: no joint moved beyond its noise floor — no task is
+    reported and nothing is left to explain (``explained`` holds, ``unexplained_share`` is 0); a recording
+    cut into segments is at rest when every segment is, and a segment at rest has ``"tasks": []``.
     """
 
     method: Method
@@ -100,6 +105,7 @@ class RecognitionResult:
     warnings: list[str] = field(default_factory=list)
     regularisation: dict[str, Any] | None = None
     segments: list["SegmentResult"] = field(default_factory=list)
+    at_rest: bool = False
 
     @property
     def names(self) -> list[str]:
@@ -107,14 +113,17 @@ class RecognitionResult:
 
     @property
     def unexplained_share(self) -> float:
-        """∫‖P q̇‖² dt left after the detected tasks, as a share of ∫‖q̇‖² dt."""
-        return self.final_residual / self.motion_norm if self.motion_norm > 0.0 else 0.0
+        """∫‖P q̇‖² dt left after the detected tasks, as a share of ∫‖q̇‖² dt (0 at rest: what moved is noise)."""
+        if self.at_rest or not self.motion_norm > 0.0:
+            return 0.0
+        return self.final_residual / self.motion_norm
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON report of ``task-recognition analyze --json``."""
         return {
             "method": self.method.value,
             "tasks": [t.to_dict() for t in self.tasks],
+            "at_rest": self.at_rest,
             "explained": self.explained,
             "unexplained_share": self.unexplained_share,
             "warnings": list(self.warnings),
@@ -143,6 +152,7 @@ class SegmentResult:
             "start_s": self.start_s,
             "end_s": self.end_s,
             "tasks": [t.to_dict() for t in self.result.tasks],
+            "at_rest": self.result.at_rest,
             "explained": self.result.explained,
             "unexplained_share": self.result.unexplained_share,
             "warnings": list(self.result.warnings),
@@ -152,7 +162,7 @@ class SegmentResult:
 def merge_segments(segments: list[SegmentResult], duration_s: float, warnings: list[str] | None = None) -> RecognitionResult:
     """The top-level result of a recording cut into ``segments`` (CONTRACTS §1): ``tasks`` is the union of the
     segments' tasks (each as in the first segment that detected it, numbered in that order), the integrals and
-    sample counts are the segments' sums, ``explained`` holds when every segment is explained, and ``warnings``
+    sample counts are the segments' sums, ``explained`` (``at_rest``) holds when every segment is explained (at rest), and ``warnings``
     are the recording's own (``warnings``) plus one line counting the segments that carry warnings of their own.
     ``residual_norms`` is empty: projections are per segment."""
     if not segments:
@@ -181,4 +191,5 @@ def merge_segments(segments: list[SegmentResult], duration_s: float, warnings: l
         explained=all(r.explained for r in results),
         warnings=notes,
         segments=list(segments),
+        at_rest=all(r.at_rest for r in results),
     )

@@ -16,13 +16,15 @@ Outputs (results reliable + transient_local):
 * ``~/segments`` (``diagnostic_msgs/DiagnosticArray``, reliable, depth :data:`SEGMENT_QUEUE_DEPTH`): one
   message per constant stack, in time order, as each analysis finds them (a motion without stack switches is one
   stack): a first status ``segment`` (values ``index``, ``count``, ``start_s``, ``end_s`` in seconds from the
-  motion's first sample, ``start_stamp_s``, ``end_stamp_s``, ``explained``), then one status per task of that
-  stack as on ``~/detected_tasks``; header stamp = the stack's last sample. A stack is known once the motion that
+  motion's first sample, ``start_stamp_s``, ``end_stamp_s``, ``explained``, ``at_rest``), then one status per task
+  of that stack as on ``~/detected_tasks`` (none for a stretch at rest: a robot at rest before, between or after
+  its stacks is a segment of its own); header stamp = the stack's last sample. A stack is known once the motion that
   contains it has ended and been analysed (the switches are found on the whole motion), not before;
 * ``~/markers`` (``visualization_msgs/MarkerArray``, frame ``markers_frame``): the detected targets drawn at
   the motion's last sample (:mod:`task_recognition.nodes.markers`), replacing the previous result's;
 * ``/diagnostics`` (``DiagnosticArray``): WARN for each refused motion (too short, start missed, joints the
-  pool needs missing) and for each flagged result; once a second the stream's counters (samples received,
+  pool needs missing) and for each flagged result, OK "robot at rest" for a result at rest (no joint moved beyond
+  its noise floor: no task, and nothing left unexplained); once a second the stream's counters (samples received,
   lost, late, incomplete), WARN while samples go missing.
 
 JointStates are taken serialized (``raw``) and read by :class:`~task_recognition.joint_state_cdr.JointStateReader`
@@ -54,7 +56,7 @@ from ..messages import pose_to_xyzquat, stamp_to_ns
 from ..pool import load_pool
 from .. import analysis_worker
 from ..reverse_control import RecognitionOptions
-from ..results import Method, RecognitionResult, SegmentResult
+from ..results import AT_REST_NOTE, Method, RecognitionResult, SegmentResult
 from ..robot import RobotModel
 from ..segmentation import SegmentationParams
 from ..stream import MotionReady, MotionRefused, Notice, StreamParams, StreamSession
@@ -262,7 +264,7 @@ class RecognizerNode(Node):
         result.warnings.extend(motion.warnings)
         self.analyses += 1
         self.publish_result(result, motion, elapsed, step)
-        names = ", ".join(result.names) or "(none)"
+        names = ", ".join(result.names) or f"({_no_task(result)})"
         caveat = f" [{result_caveat(result)}]" if result_flagged(result) else ""
         self.get_logger().info(f"detected: {names} ({elapsed:.3f} s analysis){caveat}")
         return True, f"detected: {names} (motion {segment.start_s:.3f}-{segment.end_s:.3f} s, " \
@@ -289,6 +291,8 @@ class RecognizerNode(Node):
             self.get_logger().error(f"markers of this result not published: {err}")
         if result_flagged(result):
             self._diagnose(WARN, "result", result_caveat(result), {"tasks": ",".join(result.names)}, stamp)
+        elif result.at_rest:
+            self._diagnose(OK, "result", AT_REST_NOTE, {"tasks": "", "at_rest": "true"}, stamp)
 
     def _on_analyze(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         target = self.session.analysis_target()
@@ -346,16 +350,22 @@ def segment_arrays(result: RecognitionResult, first_stamp_s: float, hardware_id:
         flagged = result_flagged(segment.result)
         head = DiagnosticStatus(level=WARN if flagged else OK, name="segment", hardware_id=hardware_id,
                                 message=f"stack {index} of {len(segments)}: {segment.start_s:.3f}-{segment.end_s:.3f} s, "
-                                        f"{', '.join(segment.result.names) or 'no task'}"
+                                        f"{', '.join(segment.result.names) or _no_task(segment.result)}"
                                         + (f" [{result_caveat(segment.result)}]" if flagged else ""))
         head.values = [KeyValue(key=key, value=value) for key, value in (
             ("index", str(index)), ("count", str(len(segments))),
             ("start_s", repr(segment.start_s)), ("end_s", repr(segment.end_s)),
             ("start_stamp_s", repr(first_stamp_s + segment.start_s)), ("end_stamp_s", repr(first_stamp_s + segment.end_s)),
-            ("explained", "true" if segment.result.explained else "false"))]
+            ("explained", "true" if segment.result.explained else "false"),
+            ("at_rest", "true" if segment.result.at_rest else "false"))]
         array.status.insert(0, head)
         arrays.append(array)
     return arrays
+
+
+def _no_task(result: RecognitionResult) -> str:
+    """What a result without tasks says instead of their names."""
+    return "no task (at rest)" if result.at_rest else "no task"
 
 
 def _describe(motion: MotionReady) -> str:

@@ -71,6 +71,8 @@ def control_steps(motion: Motion) -> Motion:
         motion.velocity_noise,
         motion.velocity_noise_cov,
         motion.smoothed,
+        motion.smoothing_window,
+        motion.at_rest,
     )
 
 

@@ -63,13 +63,15 @@ class NoiseFloor:
         return float(sum(max(0.0, float(o) - float(share) * complement_noise)
                          for o, share in zip(outside, self.errors.noise_share)))
 
-    def complement_noise(self, space: RowSpace) -> float:
-        """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space:
-        Σ_t w_t (tr Σ − Σ_j q_jᵀ Σ q_j), with Σ the estimated velocity-noise covariance."""
+    def complement_noise(self, space: RowSpace | None = None) -> float:
+        """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space (None:
+        no rows, the whole tangent space): Σ_t w_t (tr Σ − Σ_j q_jᵀ Σ q_j), with Σ the estimated velocity-noise
+        covariance."""
         cov = self.noise_cov
         if not cov.any():
             return 0.0
-        inside = np.sum(space.basis * (cov @ space.basis), axis=(1, 2)) if space.basis.shape[2] else 0.0
+        rows = space is not None and space.basis.shape[2]
+        inside = np.sum(space.basis * (cov @ space.basis), axis=(1, 2)) if rows else 0.0
         return float(np.sum(self.weights * (np.trace(cov) - inside)))
 
     def epsilon(self, space: RowSpace) -> float:

@@ -9,7 +9,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from ..errors import TrajectoryError
-from ..motion import prepare_motion
+from ..motion import Motion, prepare_motion
 from ..pool import TaskPool
 from ..results import Method, RecognitionResult, SegmentResult, merge_segments
 from ..tasks import GazeTask
@@ -19,13 +19,14 @@ from .candidates import Candidates, build_candidates
 from .discretisation import control_steps, velocity_errors
 from .gaze_point import estimate_gaze_point
 from .kinematics import pool_kinematics
+from .noise_floor import NoiseFloor
 from .paper import select_paper
 from .problem import SelectionProblem
 from .regularisation import regularisation_columns
 from .report import report
 from .robust import select_robust
 from .separation import MIN_SEPARATION, Separation
-from .switches import switch_indices
+from .switches import rest_boundaries, switch_indices
 
 SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples of noisy data (speed)
 SELECTION_SAMPLES_EXACT = 64  # ... and of exact data, where the row-space criterion holds at every sample
@@ -74,6 +75,13 @@ def _blas() -> ThreadpoolController:
 def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions) -> RecognitionResult:
     method = Method(options.method)
     motion = control_steps(prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms))
+    if motion.at_rest:
+        return at_rest_result(method, motion, options.epsilon)
+    if options.switches:  # a stretch at rest is a segment of its own; each stretch that moves is analysed alone
+        rests = rest_boundaries(motion)
+        if rests:
+            return recognize_stacks(trajectory, pool, options, motion.times_s[rests] + options.skip_ms / 1000.0, [],
+                                    switches=True)
     reg = regularisation_columns(motion, pool)
     errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms)  # of the data as recorded
     warnings = []
@@ -113,21 +121,37 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     return result
 
 
+def at_rest_result(method: Method, motion: Motion, epsilon: float | None) -> RecognitionResult:
+    """The result of a motion at rest (:func:`~task_recognition.motion.at_rest`): no task, nothing to explain.
+    ε is the noise floor of the whole tangent space (no rows selected)."""
+    floor = NoiseFloor.of(motion, epsilon)
+    norm = motion.motion_norm()
+    return RecognitionResult(method=method, tasks=[], motion_norm=norm, residual_norms=[], final_residual=norm,
+                             epsilon=floor.epsilon_of_noise(floor.complement_noise()), samples=motion.n_samples,
+                             duration_s=motion.duration_s, at_rest=True)
+
+
 def recognize_stacks(
-    trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions, switch_times_s: np.ndarray, warnings: list[str]
+    trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions, switch_times_s: np.ndarray,
+    warnings: list[str], switches: bool = False,
 ) -> RecognitionResult:
     """One :func:`recognize` per constant stack between ``switch_times_s`` (from the trajectory's first sample);
     the top-level result is their union (:func:`~task_recognition.results.merge_segments`). A stack starts at
     the sample where it first acts and the previous one ends there too (forward differences: that sample's
-    velocity is the new stack's)."""
+    velocity is the new stack's). With ``switches`` (the times bound stretches at rest, not known stacks), each
+    part is searched for switches of its own and the segments it is cut into join the list."""
     relative = trajectory.times_s - trajectory.times_s[0]
     starts = [0] + [int(np.argmin(np.abs(relative - t))) for t in switch_times_s]
     stops = starts[1:] + [trajectory.n_samples - 1]
     segments = []
-    per_stack = replace(options, switches=False, skip_ms=0.0)
+    per_stack = replace(options, switches=switches, skip_ms=0.0)
     for k, (start, stop) in enumerate(zip(starts, stops)):
         sub = trajectory.slice(start + (_skipped(relative, options.skip_ms) if k == 0 else 0), stop + 1)
-        segments.append(SegmentResult(float(relative[start]), float(relative[stop]), recognize(sub, pool, per_stack)))
+        result, start_s = recognize(sub, pool, per_stack), float(relative[start])
+        if result.segments:  # cut further: its segments in this trajectory's time
+            segments += [replace(part, start_s=start_s + part.start_s, end_s=start_s + part.end_s) for part in result.segments]
+        else:
+            segments.append(SegmentResult(start_s, float(relative[stop]), result))
     return merge_segments(segments, float(relative[-1]), warnings)
 
 

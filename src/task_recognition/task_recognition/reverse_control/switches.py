@@ -15,6 +15,13 @@ and takes over the part of the motion a task would explain along it: there, a ta
 say the task is out of the stack (heavily saturated stretches of a weighted-QP motion look like a stack of
 fewer tasks). So a stretch on which a bound is active is never taken as the quiet side of a switch.
 
+A robot at rest shows no stack at all (:func:`rest_samples`: no joint moves by
+:data:`~task_recognition.joint_speed.ONSET_FLOOR_RAD` over the whole motion at that speed). A stretch at rest is
+a segment of its own, with no task (:func:`rest_boundaries`): at the start (a stack that starts from rest starts
+at the motion's onset), between stacks, and at the end when the motion stops at once (a task left, the others
+hold still). A motion that comes to rest by converging (every task at its target, the velocity decaying by
+e^{-λΔt} a sample) has not changed its stack: its rest is the end of that stack's segment.
+
 The test is made on exact joint data only (no smoothing: the numerical floor is the only noise). On noisy data
 (mocap IK, physics) the motion a converged task still explains is buried in the noise of a short tail, so a
 switch could not be told from convergence there; such motions are analysed as one stack.
@@ -24,6 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..joint_speed import ONSET_FLOOR_RAD
+from ..motion import Motion
 from .candidates import Candidates
 from .noise_floor import NUMERICAL_FLOOR
 from .problem import SelectionProblem
@@ -31,7 +40,8 @@ from .problem import SelectionProblem
 MIN_SEGMENT_S = 0.2  # [s] a stack must last this long on both sides of a switch to be told apart
 ONSET_S = 0.1  # [s] the task's contribution must be significant within this time on the other side of the switch
 MERGE_S = 0.05  # [s] switches of several tasks closer than this are one switch
-AT_REST = 1e-24  # a stretch carrying less of ∫‖q̇‖² dt than this is at rest: velocities 1e-12 of the motion's, round-off
+STOP_RATIO = 1e3  # a motion stops at once when its last moving speed is this many times the rest speed (a decay
+# crosses the rest speed by e^{λΔt} a sample)
 
 
 def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: list[str],
@@ -48,14 +58,51 @@ def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: li
     free = np.ones(motion.n_samples, dtype=bool) if bounded is None else ~bounded.any(axis=1)
     weights, times = problem.weights, motion.times_s
     moving = weights * np.sum(motion.velocities**2, axis=1)  # (T,) w_t ‖q̇_t‖²
+    rest = rest_samples(motion)
     contributions = problem.sample_contributions(candidates, chosen)
     found: list[int] = []
     for name in chosen:
         excess = weights * np.maximum(contributions[name], 0.0)
         for s, before_quiet in ((_entry(excess, moving), True), (_exit(excess, moving), False)):
-            if s is not None and (free[:s] if before_quiet else free[s:]).all() and _is_switch(excess, moving, times, s, before_quiet):
+            if s is not None and (free[:s] if before_quiet else free[s:]).all() and _is_switch(excess, moving, rest, times, s, before_quiet):
                 found.append(s)
     return _merged(sorted(found), times)
+
+
+def rest_speed(motion: Motion) -> float:
+    """[rad/s] the speed at or below which a joint is at rest: it would move less than
+    :data:`~task_recognition.joint_speed.ONSET_FLOOR_RAD` (the floor of noise-free data) over the whole motion."""
+    return ONSET_FLOOR_RAD / max(motion.duration_s, 1e-12)
+
+
+def rest_samples(motion: Motion) -> np.ndarray:
+    """(T,) the velocity samples of exact ``motion`` at which every coordinate is at rest (:func:`rest_speed`);
+    none for smoothed data (its velocities are noise where nothing moves)."""
+    if motion.smoothed:
+        return np.zeros(motion.n_samples, dtype=bool)
+    return np.max(np.abs(motion.velocities), axis=1, initial=0.0) <= rest_speed(motion)
+
+
+def rest_boundaries(motion: Motion) -> list[int]:
+    """Sample indices at which a stretch at rest of at least :data:`MIN_SEGMENT_S` begins or ends, each the
+    first sample of a new segment (see the module docstring): the onset after a rest (the first sample that
+    moves, followed by :data:`MIN_SEGMENT_S` of motion), and the start of a rest that follows motion when the
+    motion stopped at once (:data:`STOP_RATIO`). Empty for smoothed data."""
+    rest = rest_samples(motion)
+    if not rest.any():
+        return []
+    times, speed = motion.times_s, np.max(np.abs(motion.velocities), axis=1)
+    end_s = float(times[-1] + motion.weights_s[-1])
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], rest.astype(np.int8), [0]])))  # run starts, run ends
+    found = []
+    for a, b in zip(edges[::2], edges[1::2]):  # rest on [a, b)
+        if (float(times[b]) if b < rest.size else end_s) - float(times[a]) < MIN_SEGMENT_S:
+            continue
+        if a > 0 and speed[a - 1] >= STOP_RATIO * rest_speed(motion):
+            found.append(int(a))
+        if b < rest.size and end_s - float(times[b]) >= MIN_SEGMENT_S:
+            found.append(int(b))
+    return found
 
 
 def _quiet(excess: np.ndarray, scale: np.ndarray) -> np.ndarray | bool:
@@ -79,13 +126,15 @@ def _exit(excess: np.ndarray, moving: np.ndarray) -> int | None:
     return int(np.argmax(quiet))
 
 
-def _is_switch(excess: np.ndarray, moving: np.ndarray, times: np.ndarray, s: int, before_quiet: bool) -> bool:
-    """Both sides last :data:`MIN_SEGMENT_S`; the quiet side moves (a motion that has come to rest has ended, no
-    task left it, and a robot at rest before it moves shows no stack at all); and the task's contribution is
-    significant within :data:`ONSET_S` on the other side (a sharp change, not a slow fade)."""
+def _is_switch(excess: np.ndarray, moving: np.ndarray, rest: np.ndarray, times: np.ndarray, s: int,
+               before_quiet: bool) -> bool:
+    """Both sides last :data:`MIN_SEGMENT_S`; the quiet side moves (``rest``: a motion that has come to rest
+    has ended, no task left it, and a robot at rest before it moves shows no stack at all — its stretches at
+    rest are :func:`rest_boundaries`'); and the task's contribution is significant within :data:`ONSET_S` on the
+    other side (a sharp change, not a slow fade)."""
     if s <= 0 or times[s] - times[0] < MIN_SEGMENT_S or times[-1] - times[s] < MIN_SEGMENT_S:
         return False
-    if float(moving[:s].sum() if before_quiet else moving[s:].sum()) <= AT_REST * float(moving.sum()):
+    if (rest[:s] if before_quiet else rest[s:]).all():
         return False
     if before_quiet:
         near = (times >= times[s]) & (times < times[s] + ONSET_S)
