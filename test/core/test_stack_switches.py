@@ -52,6 +52,20 @@ def test_the_json_report_carries_one_segment_per_stack(switch_motion, switch_res
     assert report["segments"][0]["start_s"] == 0.0
 
 
+def test_a_task_entering_late_with_less_motion_than_the_floor_of_the_whole_motion_is_found(pool):
+    """Pink motion (seed 0, motion 48): two_feet enters at 1.345 s, when left_screw has nearly converged; the
+    motion it alone explains is below the noise floor of the whole motion (whose discretisation error is that of
+    its fast start), so the set without it looked explained. The residual of that set is at the numerical floor
+    before 1.345 s and far above the floor of the stretch after it: a switch, and each stack is exact."""
+    motion = load_family("switch").build(MotionSpec("switch", "switch 048", 0, {"index": 48}), pool)
+    assert motion.truth_segments == [["left_screw"], ["left_screw", "two_feet"]]
+    result = recognize(motion.trajectory, pool)
+    assert len(result.segments) == 2
+    assert abs(result.segments[1].start_s - motion.switch_times_s[0]) <= SWITCH_TOLERANCE_S
+    assert [sorted(s.result.names) for s in result.segments] == [sorted(t) for t in motion.truth_segments]
+    assert sorted(result.names) == sorted(motion.truth) and result.explained
+
+
 def test_switch_search_can_be_turned_off(switch_motion):
     pool, motion = switch_motion
     assert recognize(motion.trajectory, pool, RecognitionOptions(switches=False)).segments == []

@@ -43,13 +43,17 @@ class NoiseFloor:
 
     def outside(self, space: RowSpace) -> np.ndarray:
         """(K,) Σ_t w_t ‖P e_kt‖² for each systematic velocity-error field: its part outside ``space``'s rows."""
+        return np.sum(self.outside_per_sample(space), axis=1)
+
+    def outside_per_sample(self, space: RowSpace) -> np.ndarray:
+        """(K, T) w_t ‖P e_kt‖² for each systematic velocity-error field at each sample (:meth:`outside`)."""
         if self.errors is None:
-            return np.zeros(0)
+            return np.zeros((0, self.weights.size))
         out = []
         for d in self.errors.fields:
             inside = np.einsum("tnk,tn->tk", space.basis, d) if space.basis.shape[2] else np.zeros((d.shape[0], 0))
-            out.append(float(np.sum(self.weights * (np.sum(d**2, axis=1) - np.sum(inside**2, axis=1)))))
-        return np.asarray(out)
+            out.append(self.weights * (np.sum(d**2, axis=1) - np.sum(inside**2, axis=1)))
+        return np.asarray(out).reshape(-1, self.weights.size)
 
     def discretisation(self, space: RowSpace) -> float:
         """The systematic velocity errors expected outside ``space``'s rows (:meth:`errors_beyond_noise`)."""

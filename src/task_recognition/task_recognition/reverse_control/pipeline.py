@@ -111,7 +111,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     candidates = build_candidates(kin, motion, {n: p for n, p in coarse_candidates.gaze_points.items() if n in chosen})
     local = None
     if options.switches and separation is None:  # a switch is found on the residual's floor: none here
-        local = SelectionProblem(motion, kin, options.epsilon)  # per-sample residuals (no global regressors)
+        local = SelectionProblem(motion, kin, options.epsilon, None, errors)  # per-sample residuals (no global regressors)
         indices = switch_indices(local, candidates, chosen, bounded)
         if indices:
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)

@@ -115,3 +115,19 @@ class SelectionProblem:
         outside = self.noise.outside(last)
         return StackFit([space.residual_norm() for space in spaces], last.moments, last.coefficients(),
                         self.noise.complement_noise(last), outside, [unique[n] for n in names])
+
+    def sample_residuals(self, candidates: Candidates, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """At every sample, for the support and the tasks ``names``: the residual w_t ‖P q̇_t‖² (T,) and the part
+        outside their rows of each systematic velocity-error field, w_t ‖P e_kt‖² (K, T) (as
+        :meth:`.NoiseFloor.outside_per_sample`). Per-sample residuals are those of q̇ alone: for a problem without
+        regularisation."""
+        rows = self.rows_of(candidates, names)
+        if rows is None:  # the rank-revealing path
+            space = self.space_of(candidates, names)
+            return self.weights * np.sum(space.residual**2, axis=1), self.noise.outside_per_sample(space)
+        errors = self.noise.errors
+        x = self.motion.velocities
+        every = x[None] if errors is None else np.concatenate([x[None], errors.fields], axis=0)  # (1+K, T, nv)
+        inside = np.einsum("tmn,ktn->ktm", rows.chol_inverse @ rows.rows, every)  # L⁻¹ J x: ‖P x‖² = ‖x‖² − ‖L⁻¹ J x‖²
+        left = self.weights * (np.sum(every**2, axis=2) - np.sum(inside**2, axis=2))  # (1+K, T)
+        return left[0], left[1:]

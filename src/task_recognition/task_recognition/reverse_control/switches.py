@@ -50,7 +50,9 @@ def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: li
     of each new stack, sorted; empty when the motion is one stack (or the data are not exact).
 
     ``problem`` must carry no global regressors (its per-sample residuals are then local, as eq. 3 is);
-    ``bounded`` (T, nv) marks the coordinates at a bound (see the module docstring).
+    ``bounded`` (T, nv) marks the coordinates at a bound (see the module docstring); the systematic velocity
+    errors of its noise floor bound the residual where a task that ``chosen`` lacks is looked for
+    (:func:`_unexplained_switches`).
     """
     motion = problem.motion
     if motion.smoothed or not chosen:
@@ -66,7 +68,31 @@ def switch_indices(problem: SelectionProblem, candidates: Candidates, chosen: li
         for s, before_quiet in ((_entry(excess, moving), True), (_exit(excess, moving), False)):
             if s is not None and (free[:s] if before_quiet else free[s:]).all() and _is_switch(excess, moving, rest, times, s, before_quiet):
                 found.append(s)
+    found += _unexplained_switches(problem, candidates, chosen, moving, rest, free)
     return _merged(sorted(found), times)
+
+
+def _unexplained_switches(problem: SelectionProblem, candidates: Candidates, chosen: list[str], moving: np.ndarray,
+                          rest: np.ndarray, free: np.ndarray) -> list[int]:
+    """Where a task that ``chosen`` lacks enters or leaves: the residual motion r_t = w_t ‖P_U(t) q̇(t)‖² of the
+    set U found on the whole motion is at the numerical floor on one side of s and, on the other, is significant
+    within :data:`ONSET_S` and above that side's own floor — its numerical floor and the systematic velocity
+    errors outside U's rows there. A task entering late, when the motion has nearly converged, can explain less
+    than the floor of the whole motion (whose errors are those of its fast start): on the whole motion the set
+    without it looks explained; on its own stretch it is not. (A posture task's pull is not taken for one: it
+    grows from zero with the distance to its reference, above the floor within milliseconds of the onset, so
+    no stretch of :data:`MIN_SEGMENT_S` before it is quiet.)"""
+    residual, outside = problem.sample_residuals(candidates, chosen)
+    residual, errors = np.maximum(residual, 0.0), np.sum(np.maximum(outside, 0.0), axis=0)  # (T,) each
+    times, found = problem.motion.times_s, []
+    for s, before_quiet in ((_entry(residual, moving), True), (_exit(residual, moving), False)):
+        if s is None or not (free[:s] if before_quiet else free[s:]).all():
+            continue
+        other = slice(s, None) if before_quiet else slice(0, s)
+        floor = float(errors[other].sum()) + NUMERICAL_FLOOR * float(moving[other].sum())
+        if float(residual[other].sum()) > floor and _is_switch(residual, moving, rest, times, s, before_quiet):
+            found.append(s)
+    return found
 
 
 def rest_speed(motion: Motion) -> float:
@@ -111,19 +137,30 @@ def _quiet(excess: np.ndarray, scale: np.ndarray) -> np.ndarray | bool:
 
 
 def _entry(excess: np.ndarray, moving: np.ndarray) -> int | None:
-    """First sample from which the task is needed, if it is not needed on a first stretch of the motion."""
+    """First sample from which the task is needed, if it is not needed on a first stretch of the motion.
+
+    The stretch is found on cumulated sums (robust to single samples at round-off), which reach the floor only
+    some samples after a contribution that is small beside the motion before it begins; the switch is then the
+    first sample of the run of samples, ending there, whose own contribution is above the floor."""
     quiet = _quiet(np.cumsum(excess), np.cumsum(moving))  # (T,) [0, k] needs no task i
     if not quiet[0] or quiet.all():
         return None
-    return int(np.argmin(quiet))
+    s = int(np.argmin(quiet))
+    while s > 1 and not _quiet(excess[s - 1], moving[s - 1]):
+        s -= 1
+    return s
 
 
 def _exit(excess: np.ndarray, moving: np.ndarray) -> int | None:
-    """First sample of the last stretch on which the task is not needed, if there is one."""
+    """First sample of the last stretch on which the task is not needed, if there is one (as :func:`_entry`,
+    from the end: the switch is the first sample after the run of samples above the floor that ends there)."""
     quiet = _quiet(np.cumsum(excess[::-1])[::-1], np.cumsum(moving[::-1])[::-1])  # (T,) [k, T) needs no task i
     if not quiet[-1] or quiet.all():
         return None
-    return int(np.argmax(quiet))
+    s = int(np.argmax(quiet))
+    while s < excess.size - 1 and not _quiet(excess[s], moving[s]):
+        s += 1
+    return s
 
 
 def _is_switch(excess: np.ndarray, moving: np.ndarray, rest: np.ndarray, times: np.ndarray, s: int,
