@@ -78,13 +78,17 @@ def control_steps(motion: Motion) -> Motion:
 
 def step_change(motion: Motion) -> np.ndarray | None:
     """δ_t (T, nv): half the change of each velocity coordinate over one sample, the smaller in magnitude of the
-    backward and forward changes (zero where they differ in sign: minmod), the forward one at the first sample
-    and the backward one at the last; zero at samples at rest; None for smoothed (noisy) data.
+    backward and forward changes (zero where they differ in sign: minmod); at the first sample, which has no
+    backward change, of its forward change and the next one (at the last sample, of its backward change and the
+    one before); zero at samples at rest; None for smoothed (noisy) data.
 
     Where the motion is smooth, both changes are Δt q̈ and either is the first-order error of a forward
     difference; where the velocity has a kink — a bound that starts or stops holding a joint, a task entering
     the stack — one of them is the jump, which a forward difference from a controller at the publish rate does
-    not err by, and the smaller one is kept. A sample at rest (its velocity at round-off, as in
+    not err by, and the smaller one is kept. At the ends the neighbouring change stands in for the missing one:
+    velocity bounds that take hold at the first step made the forward change of the first sample a jump of
+    most joints (pink+limits, seed 0: δ_0 was 99.8 % of the whole ε, 7.8e-4 of the motion, and a wrong set
+    reached it). A sample at rest (its velocity at round-off, as in
     :func:`control_steps`) is exact: nothing moved over its step. This matters at the first sample, which has
     no backward change to compare with: a robot at rest until a task enters is one long control step
     (:func:`control_steps`) whose forward change is the task's onset jump, not an error of the data."""
@@ -94,8 +98,9 @@ def step_change(motion: Motion) -> np.ndarray | None:
     change = 0.5 * np.diff(v, axis=0)  # (T-1, nv): change from t to t+1
     if change.shape[0] == 0:
         return np.zeros_like(v)
-    backward = np.vstack([change[:1], change])  # at t: change from t-1 to t (forward at t = 0)
-    forward = np.vstack([change, change[-1:]])  # at t: change from t to t+1 (backward at the last sample)
+    second, before_last = change[1:2] if change.shape[0] > 1 else change[:1], change[-2:-1] if change.shape[0] > 1 else change[-1:]
+    backward = np.vstack([second, change])  # at t: change from t-1 to t (at t = 0: from 1 to 2)
+    forward = np.vstack([change, before_last])  # at t: change from t to t+1 (at the last sample: from T-3 to T-2)
     delta = np.where(backward * forward > 0.0, np.sign(backward) * np.minimum(np.abs(backward), np.abs(forward)), 0.0)
     at_rest = np.linalg.norm(v, axis=1) <= SAME_VELOCITY * _rms_speed(v)
     delta[at_rest] = 0.0
