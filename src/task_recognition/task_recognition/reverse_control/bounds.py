@@ -18,7 +18,12 @@ A bound is taken as active at a sample when, by the robot description's limits a
   round-off) by at least :data:`PLATEAU_SAMPLES` (joint, sample) pairs in all: a velocity bound at a common scale
   of the URDF's limits (pink's ``VelocityLimit``, a SoT velocity limiter, at scale 1 or below) holds several
   joints, or one joint at several instants, at the same share — also a bound that is active for a single step
-  of each joint — while free joints reach their own peak shares at single, different values.
+  of each joint — while free joints reach their own peak shares at single, different values;
+* or it is at a bound at the samples just before and just after (:func:`_bridged`): a joint that no task
+  determines (in the null space of every task's rows, where the QP's cost is its tiny regularisation alone) is
+  driven from one bound to the other at each step, and at an odd sample of that chatter it ends short of the
+  bound — a value that neither the tasks nor the bounds define (pink+limits, seed 0: the only residual of the
+  true set in two motions that were answered with a wrong set, "explained").
 """
 
 from __future__ import annotations
@@ -59,7 +64,14 @@ def at_bounds(motion: Motion, robot: RobotModel) -> np.ndarray:
         plateau = speed >= (1.0 - SPEED_PLATEAU) * top
         if np.count_nonzero(plateau) >= PLATEAU_SAMPLES:
             out[:, iv] |= plateau
-    return out | _at_common_speed_share(v, robot)
+    return _bridged(out | _at_common_speed_share(v, robot))
+
+
+def _bridged(bounded: np.ndarray) -> np.ndarray:
+    """``bounded`` (T, nv) with every single-sample gap between two bounded samples of a coordinate filled."""
+    out = bounded.copy()
+    out[1:-1] |= bounded[:-2] & bounded[2:]
+    return out
 
 
 def _at_common_speed_share(v: np.ndarray, robot: RobotModel) -> np.ndarray:
