@@ -12,7 +12,9 @@ from task_recognition.motion import Motion, encoder_quanta, prepare_motion
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
 from task_recognition.reverse_control.bounds import at_bounds
-from task_recognition.reverse_control.discretisation import quantisation_error, step_change, velocity_errors
+from task_recognition.reverse_control.discretisation import VelocityErrors, quantisation_error, step_change, velocity_errors
+from task_recognition.reverse_control.noise_floor import NoiseFloor
+from task_recognition.reverse_control.row_space import RowSpace
 from task_recognition.trajectory import JointTrajectory
 
 
@@ -44,6 +46,42 @@ def test_first_sample_of_exact_data_gets_the_forward_change():
     v = np.arange(12.0).reshape(4, 3) ** 2
     delta = step_change(Motion(np.arange(4.0), np.ones(4), np.zeros((4, 3)), v, np.zeros(3), np.zeros((3, 3)), False))
     assert delta[0] == pytest.approx(0.5 * (v[1] - v[0])) and delta[2] == pytest.approx(0.5 * (v[2] - v[1]))
+
+
+def test_a_velocity_jump_at_the_first_step_is_not_counted_as_the_first_samples_error():
+    """δ_0 is the smaller of the first two forward changes: a jump between the first two samples (velocity bounds
+    taking hold at the first step) is a kink, not an error of the forward difference; a smooth start keeps nearly
+    its forward change (the last sample takes the smaller of the two last changes)."""
+    smooth = np.outer(np.exp(-0.1 * np.arange(6.0)), [1.0, 2.0, 3.0])
+    kinked = smooth.copy()
+    kinked[0] += 10.0
+    delta = step_change(Motion(np.arange(6.0), np.ones(6), np.zeros((6, 3)), kinked, np.zeros(3), np.zeros((3, 3)), False))
+    assert delta[0] == pytest.approx(0.5 * (smooth[2] - smooth[1]))
+    delta = step_change(Motion(np.arange(6.0), np.ones(6), np.zeros((6, 3)), smooth, np.zeros(3), np.zeros((3, 3)), False))
+    assert delta[0] == pytest.approx(0.5 * (smooth[2] - smooth[1]))  # within e^-0.1 of the forward change
+    assert delta[-1] == pytest.approx(0.5 * (smooth[5] - smooth[4]))
+
+
+def test_a_task_that_explains_only_the_datas_systematic_error_is_not_significant():
+    """A residual that is a systematic velocity error of the data (here δ of exact data, which overestimates
+    it) loses at most the error's part in a new task's rows when that task is added: above the white-noise
+    level (here none), yet not significant; the same rows taking a motion ten times the error are."""
+    t, nv = 50, 4
+    rng = np.random.default_rng(3)
+    error = 1e-3 * rng.normal(size=(t, nv))
+    weights = np.full(t, 0.01)
+    rows = np.zeros((t, 1, nv))
+    rows[:, 0, 0] = 1.0  # the candidate's row: coordinate 0
+    noise = NoiseFloor(weights, np.zeros((nv, nv)), 0.0, 0.0, None, VelocityErrors(error[None], np.zeros(1)))
+    for scale, expected in ((0.9, False), (10.0, True)):
+        residual = error.copy()
+        residual[:, 0] *= scale
+        without = RowSpace(residual, weights)
+        with_rows = without.added(rows)
+        reduction = without.residual_norm() - with_rows.residual_norm()
+        assert noise.significant(reduction, 1)  # above the noise (here none) alone
+        assert noise.significant(reduction, 1, noise.errors_taken(without, with_rows, 1)) is expected
+        assert noise.errors_taken(without, with_rows, 1) <= noise.error_bound()
 
 
 def test_a_sample_at_rest_has_no_discretisation_error():
@@ -107,6 +145,21 @@ def test_a_velocity_bound_held_for_single_steps_of_several_joints_is_found(pool:
         v[40 + 30 * k, iv] = 0.15 * limits[iv]  # a bound at 15 % of the URDF's limit, one step each
     bounded = at_bounds(_motion(pool, v), robot)
     assert sorted(zip(*np.nonzero(bounded))) == [(40 + 30 * k, iv) for k, iv in enumerate(joints[:3])]
+
+
+def test_a_joint_chattering_between_its_velocity_bounds_is_bounded_between_them(pool: TaskPool):
+    """A joint that no task determines, driven from one velocity bound to the other at each step, and short of
+    the bound at one odd sample (pink+limits, seed 0, motion 17: arm_left_5), is at a bound at that sample too;
+    the same value after the chatter has ended is not."""
+    robot = pool.robot
+    limits = np.asarray(robot.model.velocityLimit)
+    iv = robot.model.joints[robot.model.getJointId(robot.controlled_joints[0])].idx_v
+    v = np.zeros((40, robot.nv))
+    v[:20, iv] = 0.15 * limits[iv] * (-1.0) ** np.arange(20)
+    v[9, iv] = -0.1 * limits[iv]  # between +0.15 at samples 8 and 10
+    v[30, iv] = -0.1 * limits[iv]  # free, after the chatter
+    bounded = at_bounds(_motion(pool, v), robot)
+    assert bounded[:20, iv].all() and not bounded[20:, iv].any()
 
 
 def test_a_minimum_jerk_gaze_is_found_as_gaze_not_as_head(pool: TaskPool):

@@ -89,9 +89,35 @@ class NoiseFloor:
         from noisy data, like the noise; those of exact data, δ of forward differences, already overestimate)."""
         if self.user_epsilon is not None:
             return self.user_epsilon
-        factor = NOISE_FLOOR_FACTOR if self.smoothed else 1.0  # estimated errors of smoothed data count as noise
-        return NOISE_FLOOR_FACTOR * complement_noise + factor * discretisation + self.floor
+        # estimated errors of smoothed data count as noise (:meth:`_error_factor`)
+        return NOISE_FLOOR_FACTOR * complement_noise + self._error_factor() * discretisation + self.floor
 
-    def significant(self, reduction: float, dim: int) -> bool:
-        """Whether a task explains more motion than noise along ``dim`` directions would."""
-        return reduction > NOISE_SIGNIFICANCE * dim * self.per_dof + self.floor
+    def significant(self, reduction: float, dim: int, errors_taken: float = 0.0) -> bool:
+        """Whether a task explains more motion than noise along ``dim`` directions would, plus ``errors_taken``:
+        the systematic velocity errors its rows take from the residual (:meth:`errors_taken`)."""
+        return reduction > NOISE_SIGNIFICANCE * dim * self.per_dof + self.floor + errors_taken
+
+    def errors_taken(self, without: RowSpace, with_rows: RowSpace, dim: int) -> float:
+        """The systematic velocity errors that the ``dim`` rows added from ``without`` to ``with_rows`` explain:
+        Σ_k max(0, T_k − s_k · dim · n₁), T_k = O_k(without) − O_k(with_rows) the part of field k the new rows
+        take, less the velocity noise it carries along them (s_k times the noise of ``dim`` directions, n₁ per
+        direction), counted as ε counts the errors (:meth:`epsilon_of_noise`).
+
+        A residual that is error only (the true tasks selected) loses exactly its part in a spurious task's rows
+        when that task is added: the share of the motion such a task explains is then an error of the data,
+        however far above the white-noise level it is (quantised encoders, the smoothing bias at a motion's
+        start, δ of forward differences)."""
+        if self.errors is None:
+            return 0.0
+        taken = self.outside(without) - self.outside(with_rows)
+        return self._error_factor() * self.errors_beyond_noise(taken, dim * self.per_dof)
+
+    def error_bound(self) -> float:
+        """An upper bound of :meth:`errors_taken` for any rows: every field's whole energy (no row space needed)."""
+        if self.errors is None:
+            return 0.0
+        return self._error_factor() * float(np.sum(self.weights[None, :, None] * self.errors.fields**2))
+
+    def _error_factor(self) -> float:
+        """How many times the systematic errors count (:meth:`epsilon_of_noise`)."""
+        return NOISE_FLOOR_FACTOR if self.smoothed else 1.0

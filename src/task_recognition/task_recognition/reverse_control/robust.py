@@ -5,7 +5,8 @@ q̇(t) lies in the row space of the stacked Jacobians of the active tasks at eve
 tasks that is not active, it does not. So: greedy forward selection of the task whose rows remove most of the
 residual motion ∫‖P q̇‖² dt (eq. 4 applied incrementally), until the residual reaches the noise floor; then
 backward pruning of every task whose removal leaves the residual at the noise floor (a task whose removal would
-not change the motion cannot be known from it); then substitution of a task by a pool task it subsumes (e.g.
+not change the motion cannot be known from it); a task's contribution counts only above the noise and the
+systematic velocity errors of the data that its rows take (:meth:`.NoiseFloor.errors_taken`); then substitution of a task by a pool task it subsumes (e.g.
 ``right_screw`` → ``right_grab``) when the smaller one explains the motion as well; repeated to a fixed point.
 Whenever a gaze task enters a set, its gazed point is refined for that set (:func:`refine_gaze_point`): every
 step takes the :class:`Candidates` it works on and returns the ones it leaves, refined points included.
@@ -70,10 +71,14 @@ def forward(
         top = max(gains.values())
         # largest explained motion; among (nearly) equal ones the smaller task
         best = max(gains, key=lambda n: (round(gains[n] / max(top, 1e-300), 6), -candidates[n].dim))
-        if not noise.significant(gains[best], candidates[best].dim):
+        dim = candidates[best].dim
+        if not noise.significant(gains[best], dim):
             break
+        trial_candidates, trial = space_with(problem, candidates, chosen + [best], best)
+        if not noise.significant(space.residual_norm() - trial.residual_norm(), dim, noise.errors_taken(space, trial, dim)):
+            break  # what it explains is the data's systematic error in its rows
         chosen.append(best)
-        candidates, space = space_with(problem, candidates, chosen, best)
+        candidates, space = trial_candidates, trial
     return candidates, chosen
 
 
@@ -94,7 +99,7 @@ def prune_once(
     for name in reversed(chosen):
         dim = candidates[name].dim
         rest = [n for n in chosen if n != name]
-        if not noise.significant(unique[name], dim):
+        if not noise.significant(unique[name], dim) or not _above_errors(problem, candidates, chosen, name, unique[name]):
             return candidates, rest
         if at_floor:
             without = problem.space_of(candidates, rest)
@@ -116,6 +121,17 @@ def prune_once(
             ):
                 return candidates, completed
     return candidates, None
+
+
+def _above_errors(problem: SelectionProblem, candidates: Candidates, chosen: list[str], name: str, unique: float) -> bool:
+    """Whether the motion only ``name`` explains in ``chosen`` (``unique``) is more than the systematic velocity
+    errors its rows take there (:meth:`NoiseFloor.errors_taken`; the row space without it is built only when
+    ``unique`` is within the errors' whole energy)."""
+    noise, dim = problem.noise, candidates[name].dim
+    if noise.significant(unique, dim, noise.error_bound()):
+        return True
+    rest = problem.space_of(candidates, [n for n in chosen if n != name])
+    return noise.significant(unique, dim, noise.errors_taken(rest, problem.space_of(candidates, chosen), dim))
 
 
 def space_with(
