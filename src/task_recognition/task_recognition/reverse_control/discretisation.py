@@ -24,11 +24,17 @@ the same counts at nearly the same times), and its part outside the selected row
 
 Smoothing itself is biased where the motion curves within a window — most at the start of a motion driven by
 stiff tasks, where the local cubic of the first half-window (one-sided) cannot follow the exponential. The bias
-is measured from the data by the change of the derivative when the window is doubled (:func:`smoothing_bias`):
+is measured from the data by the change of the derivative when the window is doubled (:func:`smoothing_errors`):
 a bias growing as a power ≥ 3 of the window changes by at least as much as it is, so this overestimates it
 where the Taylor model holds and measures it where the motion is too fast for the window. Its part outside the
 selected rows joins the threshold too, less the velocity noise that the change carries (the noise of the
 difference of the two derivative filters): on noisy data (motion capture) it is mostly that noise.
+
+A smoothed derivative is also the velocity *at* each sample, while a controller publishing at its own rate
+held q̇_t over the step after it: the criterion holds half a step later, an offset of Δt q̈ / 2 that is large
+where stiff tasks start (the same first-order error as δ for exact data, from the other side). Whether the data
+came from such a controller is unknown (motion capture of a robot has no offset), so the offset, estimated from
+the second derivative of the same filter, joins the threshold as the other fields do, less its noise.
 """
 
 from __future__ import annotations
@@ -127,12 +133,15 @@ def velocity_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotMod
                     skip_ms: float = 0.0) -> VelocityErrors | None:
     """The systematic velocity errors expected in ``motion`` (prepared from ``trajectory``), which the
     termination threshold takes into account (:meth:`NoiseFloor.discretisation`): δ of forward differences for
-    exact data; the smoothing bias and, for encoders on a grid, the quantisation error for smoothed data."""
+    exact data; the smoothing bias, the held-velocity offset and, for encoders on a grid, the quantisation error
+    for smoothed data."""
     if not motion.smoothed:
         change = step_change(motion)
         return None if change is None else VelocityErrors(change[None], np.zeros(1))
-    fields = [smoothing_bias(trajectory, motion, robot, support_frame_id, skip_ms)]
-    shares = [_doubling_noise_share(motion.smoothing_window, _wider(motion.smoothing_window, motion.n_samples))]
+    bias, offset = smoothing_errors(trajectory, motion, robot, support_frame_id, skip_ms)
+    fields = [bias, offset]
+    shares = [_doubling_noise_share(motion.smoothing_window, _wider(motion.smoothing_window, motion.n_samples)),
+              _offset_noise_share(motion.smoothing_window)]
     quantised = quantisation_error(trajectory, motion, robot, support_frame_id, skip_ms)
     if quantised is not None:  # the rounding error of a smooth path: no noise of its own
         fields.append(quantised)
@@ -141,13 +150,13 @@ def velocity_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotMod
 
 
 def _wider(window: int, samples: int) -> int:
-    """The doubled window of :func:`smoothing_bias` (odd, at most the samples)."""
+    """The doubled window of :func:`smoothing_errors` (odd, at most the samples)."""
     return min(2 * window - 1, samples if samples % 2 else samples - 1)
 
 
 def _doubling_noise_share(window: int, wider: int) -> float:
     """‖c_wider − c_window‖² / ‖c_window‖² for the centre derivative filters c: the white noise that the change
-    of :func:`smoothing_bias` carries, as a multiple of the noise of the velocity itself."""
+    of :func:`smoothing_errors` carries, as a multiple of the noise of the velocity itself."""
     narrow = savgol_coeffs(window, SMOOTHING_ORDER, deriv=1)
     broad = savgol_coeffs(wider, SMOOTHING_ORDER, deriv=1)
     pad = (wider - window) // 2
@@ -155,10 +164,27 @@ def _doubling_noise_share(window: int, wider: int) -> float:
     return float(np.sum(difference**2) / np.sum(narrow**2))
 
 
-def smoothing_bias(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
-                   skip_ms: float = 0.0) -> np.ndarray:
-    """(T, nv) the change of the Savitzky–Golay velocity of ``motion`` (smoothed data prepared from
-    ``trajectory``) when its window is doubled: a measure of its smoothing bias (see module docstring)."""
+def _offset_noise_share(window: int) -> float:
+    """‖c₂/2‖² / ‖c₁‖² for the centre Savitzky–Golay filters of the first and second derivatives (unit sample
+    period): the white noise that the held-velocity offset of :func:`smoothing_errors` carries, as a multiple of
+    the noise of the velocity itself."""
+    first = savgol_coeffs(window, SMOOTHING_ORDER, deriv=1)
+    second = savgol_coeffs(window, SMOOTHING_ORDER, deriv=2)
+    return float(0.25 * np.sum(second**2) / np.sum(first**2))
+
+
+def smoothing_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
+                     skip_ms: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Two (T, nv) systematic errors of the Savitzky–Golay velocity of ``motion`` (smoothed data prepared from
+    ``trajectory``):
+
+    * its smoothing bias: the change of the velocity when the window is doubled (see module docstring);
+    * the held-velocity offset Δt q̈ / 2: a smoothed derivative is the velocity *at* the sample, while a
+      controller that publishes at its own rate held q̇_t over the step that follows it — the velocity the
+      row-space criterion holds for is half a step later (q̈ from the second derivative of the same filter).
+      Measured on quantised pink motions (seed 0, motion 41): the smoothed velocity's error was this offset to
+      98 % (2.2e-4 of the motion, nearly all in the stiff first eighth), 16 times the smoothing-bias estimate.
+    """
     model = robot.model
     configurations = to_configurations(_kept(trajectory, skip_ms), robot, support_frame_id)
     reference = configurations[0]
@@ -168,9 +194,12 @@ def smoothing_bias(trajectory: JointTrajectory, motion: Motion, robot: RobotMode
     wider = _wider(window, xi.shape[0])
     change = (savgol_filter(xi, wider, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp")
               - savgol_filter(xi, window, SMOOTHING_ORDER, deriv=1, delta=period, axis=0, mode="interp"))
+    offset = 0.5 * period * savgol_filter(xi, window, SMOOTHING_ORDER, deriv=2, delta=period, axis=0, mode="interp")
     smoothed = savgol_filter(xi, window, SMOOTHING_ORDER, axis=0, mode="interp")
-    velocity = np.array([pin.dIntegrate(model, reference, x, pin.ArgumentPosition.ARG1) @ c for x, c in zip(smoothed, change)])
-    return velocity * robot.controlled_mask
+    maps = [pin.dIntegrate(model, reference, x, pin.ArgumentPosition.ARG1) for x in smoothed]
+    bias = np.array([m @ c for m, c in zip(maps, change)])
+    held = np.array([m @ c for m, c in zip(maps, offset)])
+    return bias * robot.controlled_mask, held * robot.controlled_mask
 
 
 def _kept(trajectory: JointTrajectory, skip_ms: float) -> JointTrajectory:
