@@ -49,17 +49,19 @@ def test_first_sample_of_exact_data_gets_the_forward_change():
 
 
 def test_a_velocity_jump_at_the_first_step_is_not_counted_as_the_first_samples_error():
-    """δ_0 is the smaller of the first two forward changes: a jump between the first two samples (velocity bounds
-    taking hold at the first step) is a kink, not an error of the forward difference; a smooth start keeps nearly
-    its forward change (the last sample takes the smaller of the two last changes)."""
+    """Where a bound takes hold over the first step, the jump between the first two samples is a kink, not an
+    error of the forward difference: δ_0 is the smaller of the first two forward changes. Without a bound
+    changing hold, the first sample keeps its forward change (a stiff start published below the control rate
+    errs by it); the same at the last sample."""
     smooth = np.outer(np.exp(-0.1 * np.arange(6.0)), [1.0, 2.0, 3.0])
     kinked = smooth.copy()
     kinked[0] += 10.0
-    delta = step_change(Motion(np.arange(6.0), np.ones(6), np.zeros((6, 3)), kinked, np.zeros(3), np.zeros((3, 3)), False))
-    assert delta[0] == pytest.approx(0.5 * (smooth[2] - smooth[1]))
-    delta = step_change(Motion(np.arange(6.0), np.ones(6), np.zeros((6, 3)), smooth, np.zeros(3), np.zeros((3, 3)), False))
-    assert delta[0] == pytest.approx(0.5 * (smooth[2] - smooth[1]))  # within e^-0.1 of the forward change
-    assert delta[-1] == pytest.approx(0.5 * (smooth[5] - smooth[4]))
+    bounded = np.zeros((6, 3), dtype=bool)
+    bounded[1:, 2] = True  # coordinate 2 bounded from the second sample on
+    motion = Motion(np.arange(6.0), np.ones(6), np.zeros((6, 3)), kinked, np.zeros(3), np.zeros((3, 3)), False)
+    assert step_change(motion, bounded)[0] == pytest.approx(0.5 * (smooth[2] - smooth[1]))
+    assert step_change(motion)[0] == pytest.approx(0.5 * (kinked[1] - kinked[0]))
+    assert step_change(motion, bounded)[-1] == pytest.approx(0.5 * (smooth[5] - smooth[4]))
 
 
 def test_a_task_that_explains_only_the_datas_systematic_error_is_not_significant():

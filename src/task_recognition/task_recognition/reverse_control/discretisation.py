@@ -82,19 +82,22 @@ def control_steps(motion: Motion) -> Motion:
     )
 
 
-def step_change(motion: Motion) -> np.ndarray | None:
+def step_change(motion: Motion, bounded: np.ndarray | None = None) -> np.ndarray | None:
     """δ_t (T, nv): half the change of each velocity coordinate over one sample, the smaller in magnitude of the
-    backward and forward changes (zero where they differ in sign: minmod); at the first sample, which has no
-    backward change, of its forward change and the next one (at the last sample, of its backward change and the
-    one before); zero at samples at rest; None for smoothed (noisy) data.
+    backward and forward changes (zero where they differ in sign: minmod); the forward change at the first
+    sample and the backward one at the last — unless a bound takes or releases hold over that step (``bounded``
+    (T, nv), :func:`.bounds.at_bounds`), a kink: then the minmod of it and the neighbouring change; zero at
+    samples at rest; None for smoothed (noisy) data.
 
     Where the motion is smooth, both changes are Δt q̈ and either is the first-order error of a forward
     difference; where the velocity has a kink — a bound that starts or stops holding a joint, a task entering
     the stack — one of them is the jump, which a forward difference from a controller at the publish rate does
-    not err by, and the smaller one is kept. At the ends the neighbouring change stands in for the missing one:
-    velocity bounds that take hold at the first step made the forward change of the first sample a jump of
-    most joints (pink+limits, seed 0: δ_0 was 99.8 % of the whole ε, 7.8e-4 of the motion, and a wrong set
-    reached it). A sample at rest (its velocity at round-off, as in
+    not err by, and the smaller one is kept. At the ends there is one change only, the error where the motion
+    is smooth; where a bound changes hold over the end step it is a kink, and the neighbouring change stands in
+    for the missing one: velocity bounds that take hold at the first step made the forward change of the first
+    sample a jump of most joints (pink+limits, seed 0: δ_0 was 99.8 % of the whole ε, 7.8e-4 of the motion, and
+    a wrong set reached it). (The neighbouring change at every first sample lost the real error of a stiff
+    start published at half the control rate: 100hz, a spurious com.) A sample at rest (its velocity at round-off, as in
     :func:`control_steps`) is exact: nothing moved over its step. This matters at the first sample, which has
     no backward change to compare with: a robot at rest until a task enters is one long control step
     (:func:`control_steps`) whose forward change is the task's onset jump, not an error of the data."""
@@ -104,9 +107,12 @@ def step_change(motion: Motion) -> np.ndarray | None:
     change = 0.5 * np.diff(v, axis=0)  # (T-1, nv): change from t to t+1
     if change.shape[0] == 0:
         return np.zeros_like(v)
-    second, before_last = change[1:2] if change.shape[0] > 1 else change[:1], change[-2:-1] if change.shape[0] > 1 else change[-1:]
-    backward = np.vstack([second, change])  # at t: change from t-1 to t (at t = 0: from 1 to 2)
-    forward = np.vstack([change, before_last])  # at t: change from t to t+1 (at the last sample: from T-3 to T-2)
+    first, last = change[:1], change[-1:]
+    if bounded is not None and change.shape[0] > 1:  # a bound changing hold over an end step: a kink
+        first = change[1:2] if np.any(bounded[0] != bounded[1]) else first
+        last = change[-2:-1] if np.any(bounded[-1] != bounded[-2]) else last
+    backward = np.vstack([first, change])  # at t: change from t-1 to t (at t = 0: see above)
+    forward = np.vstack([change, last])  # at t: change from t to t+1 (at the last sample: see above)
     delta = np.where(backward * forward > 0.0, np.sign(backward) * np.minimum(np.abs(backward), np.abs(forward)), 0.0)
     at_rest = np.linalg.norm(v, axis=1) <= SAME_VELOCITY * _rms_speed(v)
     delta[at_rest] = 0.0
@@ -130,13 +136,14 @@ class VelocityErrors:
 
 
 def velocity_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,
-                    skip_ms: float = 0.0) -> VelocityErrors | None:
+                    skip_ms: float = 0.0, bounded: np.ndarray | None = None) -> VelocityErrors | None:
     """The systematic velocity errors expected in ``motion`` (prepared from ``trajectory``), which the
-    termination threshold takes into account (:meth:`NoiseFloor.discretisation`): δ of forward differences for
+    termination threshold takes into account (:meth:`NoiseFloor.discretisation`; ``bounded`` as
+    :func:`step_change` takes it): δ of forward differences for
     exact data; the smoothing bias, the held-velocity offset and, for encoders on a grid, the quantisation error
     for smoothed data."""
     if not motion.smoothed:
-        change = step_change(motion)
+        change = step_change(motion, bounded)
         return None if change is None else VelocityErrors(change[None], np.zeros(1))
     bias, offset = smoothing_errors(trajectory, motion, robot, support_frame_id, skip_ms)
     fields = [bias, offset]

@@ -83,10 +83,10 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
             return recognize_stacks(trajectory, pool, options, motion.times_s[rests] + options.skip_ms / 1000.0, [],
                                     switches=True)
     reg = regularisation_columns(motion, pool)
-    errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms)  # of the data as recorded
+    bounded = at_bounds(motion, pool.robot)
+    errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms, bounded)  # of the data as recorded
     warnings = []
     mask = None
-    bounded = at_bounds(motion, pool.robot)
     if bounded.any():  # the bounds' directions join the row space where they are active (see .bounds)
         mask = 1.0 - bounded
         motion = replace(motion, velocities=motion.velocities * mask)
