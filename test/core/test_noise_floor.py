@@ -110,24 +110,27 @@ def test_a_motion_that_starts_after_a_long_rest_keeps_its_noise_floor_and_its_ta
 
 
 def test_quantised_encoders_add_an_error_term_that_float_encoders_do_not(pool: TaskPool):
-    """Smoothed data: a smoothing-bias term always, a quantisation term only for encoders on a grid."""
+    """Smoothed data: smoothing-bias and held-velocity-offset terms always, a quantisation term only for encoders
+    on a grid."""
     quantised = _bench_motion(pool, "quantised", 9).trajectory
     motion = prepare_motion(quantised, pool.robot, pool.support.frame_id)
     assert motion.smoothed and motion.smoothing_window > 0
     error = quantisation_error(quantised, motion, pool.robot, pool.support.frame_id)
     assert error is not None and error.shape == motion.velocities.shape and np.any(error != 0.0)
-    assert velocity_errors(quantised, motion, pool.robot, pool.support.frame_id).fields.shape[0] == 2
+    assert velocity_errors(quantised, motion, pool.robot, pool.support.frame_id).fields.shape[0] == 3
     noisy = JointTrajectory(quantised.times_s, quantised.joint_names,
                             quantised.positions + np.random.default_rng(1).normal(scale=1e-5, size=quantised.positions.shape))
     noisy_motion = prepare_motion(noisy, pool.robot, pool.support.frame_id)
     assert quantisation_error(noisy, noisy_motion, pool.robot, pool.support.frame_id) is None
-    assert velocity_errors(noisy, noisy_motion, pool.robot, pool.support.frame_id).fields.shape[0] == 1
+    assert velocity_errors(noisy, noisy_motion, pool.robot, pool.support.frame_id).fields.shape[0] == 2
 
 
-def test_quantised_encoders_do_not_make_the_recognizer_invent_tasks(pool: TaskPool):
-    """A pink motion read through 2^17-count encoders (tuning seed 0, motion 4: right_screw for right_grab before
-    the quantisation error joined ε) gives the true set."""
-    motion = _bench_motion(pool, "quantised", 4)
+@pytest.mark.parametrize("index", [4, 41])
+def test_quantised_encoders_do_not_make_the_recognizer_invent_tasks(pool: TaskPool, index: int):
+    """Pink motions read through 2^17-count encoders give the true set (tuning seed 0; motion 4: right_screw for
+    right_grab before the quantisation error joined ε; motion 41: +chest +com, "explained", before the
+    held-velocity offset of the stiff start joined ε)."""
+    motion = _bench_motion(pool, "quantised", index)
     result = recognize(motion.trajectory, pool)
     assert sorted(result.names) == sorted(motion.truth) and result.explained
 
@@ -162,6 +165,15 @@ def test_a_joint_chattering_between_its_velocity_bounds_is_bounded_between_them(
     v[30, iv] = -0.1 * limits[iv]  # free, after the chatter
     bounded = at_bounds(_motion(pool, v), robot)
     assert bounded[:20, iv].all() and not bounded[20:, iv].any()
+
+
+def test_velocity_bounds_chattering_in_the_null_space_of_the_tasks_do_not_make_the_recognizer_invent_tasks(pool: TaskPool):
+    """Tuning seed 0, pink+limits motion 17: four left-arm joints chatter between their velocity bounds; at the odd
+    samples where one ended short of its bound, the true set left it unexplained, and left_screw (which moves it)
+    was reported for left_grab, "explained"."""
+    motion = _bench_motion(pool, "pink+limits", 17)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == sorted(motion.truth)
 
 
 def test_a_minimum_jerk_gaze_is_found_as_gaze_not_as_head(pool: TaskPool):
