@@ -97,8 +97,8 @@ def step_change(motion: Motion, bounded: np.ndarray | None = None) -> np.ndarray
     for the missing one: velocity bounds that take hold at the first step made the forward change of the first
     sample a jump of most joints (pink+limits, seed 0: δ_0 was 99.8 % of the whole ε, 7.8e-4 of the motion, and
     a wrong set reached it). (The neighbouring change at every first sample lost the real error of a stiff
-    start published at half the control rate: 100hz, a spurious com.) A sample at rest (its velocity at round-off, as in
-    :func:`control_steps`) is exact: nothing moved over its step. This matters at the first sample, which has
+    start published at half the control rate: 100hz, a spurious com.) A sample at rest (its velocity at
+    round-off, as in :func:`control_steps`) is exact: nothing moved over its step. This matters at the first sample, which has
     no backward change to compare with: a robot at rest until a task enters is one long control step
     (:func:`control_steps`) whose forward change is the task's onset jump, not an error of the data."""
     if motion.smoothed:

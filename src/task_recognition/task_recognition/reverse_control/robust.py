@@ -5,9 +5,10 @@ q̇(t) lies in the row space of the stacked Jacobians of the active tasks at eve
 tasks that is not active, it does not. So: greedy forward selection of the task whose rows remove most of the
 residual motion ∫‖P q̇‖² dt (eq. 4 applied incrementally), until the residual reaches the noise floor; then
 backward pruning of every task whose removal leaves the residual at the noise floor (a task whose removal would
-not change the motion cannot be known from it); a task's contribution counts only above the noise and the
-systematic velocity errors of the data that its rows take (:meth:`.NoiseFloor.errors_taken`); then substitution of a task by a pool task it subsumes (e.g.
+not change the motion cannot be known from it); then substitution of a task by a pool task it subsumes (e.g.
 ``right_screw`` → ``right_grab``) when the smaller one explains the motion as well; repeated to a fixed point.
+A task's contribution counts only above the noise and the systematic velocity errors of the data that its rows
+take (:meth:`.NoiseFloor.errors_taken`).
 Whenever a gaze task enters a set, its gazed point is refined for that set (:func:`refine_gaze_point`): every
 step takes the :class:`Candidates` it works on and returns the ones it leaves, refined points included.
 When that fixed point does not explain the motion to its noise floor (structured model error: servo lag,
