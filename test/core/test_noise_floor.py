@@ -155,7 +155,7 @@ def test_a_velocity_bound_held_for_single_steps_of_several_joints_is_found(pool:
 def test_a_joint_chattering_between_its_velocity_bounds_is_bounded_between_them(pool: TaskPool):
     """A joint that no task determines, driven from one velocity bound to the other at each step, and short of
     the bound at one odd sample (pink+limits, seed 0, motion 17: arm_left_5), is at a bound at that sample too;
-    the same value after the chatter has ended is not."""
+    the same value after the chatter has ended (no reversal from a bound) is not."""
     robot = pool.robot
     limits = np.asarray(robot.model.velocityLimit)
     iv = robot.model.joints[robot.model.getJointId(robot.controlled_joints[0])].idx_v

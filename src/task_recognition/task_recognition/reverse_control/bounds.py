@@ -19,11 +19,11 @@ A bound is taken as active at a sample when, by the robot description's limits a
   of the URDF's limits (pink's ``VelocityLimit``, a SoT velocity limiter, at scale 1 or below) holds several
   joints, or one joint at several instants, at the same share — also a bound that is active for a single step
   of each joint — while free joints reach their own peak shares at single, different values;
-* or it is at a bound at the samples just before and just after (:func:`_bridged`): a joint that no task
-  determines (in the null space of every task's rows, where the QP's cost is its tiny regularisation alone) is
-  driven from one bound to the other at each step, and at an odd sample of that chatter it ends short of the
-  bound — a value that neither the tasks nor the bounds define (pink+limits, seed 0: the only residual of the
-  true set in two motions that were answered with a wrong set, "explained").
+* or its velocity reverses right after a sample at a bound, or after such a reversal (:func:`_chatter`): a
+  joint that no task determines (in the null space of every task's rows, where the QP's cost is its tiny
+  regularisation alone) is driven from one bound to the other at each step, and at odd samples of that chatter,
+  and at its end, it falls short of the bound — values that neither the tasks nor the bounds define
+  (pink+limits, seed 0, motion 17: the true set's only residual, and a wrong set was reported "explained").
 """
 
 from __future__ import annotations
@@ -64,13 +64,18 @@ def at_bounds(motion: Motion, robot: RobotModel) -> np.ndarray:
         plateau = speed >= (1.0 - SPEED_PLATEAU) * top
         if np.count_nonzero(plateau) >= PLATEAU_SAMPLES:
             out[:, iv] |= plateau
-    return _bridged(out | _at_common_speed_share(v, robot))
+    return _chatter(out | _at_common_speed_share(v, robot), v)
 
 
-def _bridged(bounded: np.ndarray) -> np.ndarray:
-    """``bounded`` (T, nv) with every single-sample gap between two bounded samples of a coordinate filled."""
+def _chatter(bounded: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``bounded`` (T, nv) extended, coordinate by coordinate, along every run of velocity reversals (sign changes
+    of ``v`` from one sample to the next) that starts or ends at a bounded sample."""
     out = bounded.copy()
-    out[1:-1] |= bounded[:-2] & bounded[2:]
+    reversed_ = v[1:] * v[:-1] < 0.0  # (T-1, nv): the velocity reverses from t to t+1
+    for t in range(1, out.shape[0]):  # forward: a reversal after a sample at a bound or in its chatter
+        out[t] |= out[t - 1] & reversed_[t - 1]
+    for t in range(out.shape[0] - 2, -1, -1):  # backward: the chatter that leads to a bound
+        out[t] |= out[t + 1] & reversed_[t]
     return out
 
 
