@@ -9,8 +9,10 @@ that the selected set explains the most motion.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
-from scipy.optimize import least_squares, minimize_scalar
+from scipy.optimize import OptimizeResult, least_squares, minimize_scalar
 
 from ..motion import Motion
 from ..tasks.gaze_task import MIN_DEPTH
@@ -34,20 +36,19 @@ def estimate_gaze_point(kin: PoolKinematics, name: str, motion: Motion) -> np.nd
     times = motion.times_s
     sqrt_w = np.sqrt(motion.weights_s)[:, None]
 
-    def residuals(x: np.ndarray) -> np.ndarray:
-        p_c = kin.camera_points(name, x[:3])
-        z = np.maximum(p_c[:, 2], MIN_DEPTH)
-        s = p_c[:, :2] / z[:, None]
-        model = s[0][None, :] * np.exp(-np.exp(np.clip(x[3], -8.0, 8.0)) * times)[:, None]
-        return ((s - model) * sqrt_w).ravel()
+    def residuals(x: np.ndarray) -> np.ndarray:  # (B, 4) point and log-rate -> (B, 2T)
+        p_c = kin.camera_points(name, x[:, :3])
+        z = np.maximum(p_c[..., 2], MIN_DEPTH)
+        s = p_c[..., :2] / z[..., None]
+        model = s[:, :1] * np.exp(-np.exp(np.clip(x[:, 3], -8.0, 8.0))[:, None] * times)[..., None]
+        return ((s - model) * sqrt_w).reshape(x.shape[0], -1)
 
     best_cost, best_point = np.inf, pos_end + axis
-    starts = [np.concatenate([pos_end + depth * axis, [0.0]]) for depth in START_DEPTHS_M]
-    start_costs = [float(np.sum(residuals(x0) ** 2)) for x0 in starts]
+    starts = np.array([np.concatenate([pos_end + depth * axis, [0.0]]) for depth in START_DEPTHS_M])
+    start_costs = [float(np.sum(r**2)) for r in residuals(starts)]
     for k in np.argsort(start_costs)[:2]:  # Levenberg–Marquardt from the two best depths of the last optical axis
-        x0 = starts[k]
         try:
-            sol = least_squares(residuals, x0, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=200)  # refined later
+            sol = least_squares_lm(residuals, starts[k], xtol=1e-8, ftol=1e-8, max_nfev=200)  # refined later
         except ValueError:
             continue
         if sol.cost < best_cost and kin.camera_points(name, sol.x[:3])[:, 2].min() > MIN_DEPTH:
@@ -96,6 +97,25 @@ def _on_straight_image_path(kin: PoolKinematics, name: str, motion: Motion, poin
     return pos_end + depth * axis if cost < before else point
 
 
+def least_squares_lm(residuals: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, **options) -> OptimizeResult:
+    """``scipy.optimize.least_squares(method="lm")`` of ``residuals`` (points (B, n) -> residuals (B, m), each
+    row as if computed alone) from ``x0`` (n,), with the Jacobian by forward differences evaluated in one call
+    of ``residuals`` for the n shifted points. Same steps and values as scipy's ``"2-point"`` Jacobian
+    (``approx_derivative``: h = √eps · sign(x) · max(1, |x|), the difference divided by (x + h) − x), so the
+    same solution, without calling ``residuals`` once per column."""
+    rel_step = np.finfo(float).eps ** 0.5
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        sign = (x >= 0).astype(float) * 2 - 1
+        h = rel_step * sign * np.maximum(1.0, np.abs(x))
+        shifted = np.repeat(x[None, :], x.size + 1, axis=0)  # row 0: x itself (the difference's base)
+        shifted[np.arange(1, x.size + 1), np.arange(x.size)] = x + h
+        values = residuals(shifted)
+        return ((values[1:] - values[0]) / ((x + h) - x)[:, None]).T
+
+    return least_squares(lambda x: residuals(x[None, :])[0], x0, jac=jacobian, method="lm", **options)
+
+
 def refine_gaze_point(
     kin: PoolKinematics, name: str, start: np.ndarray, others: RowSpace, current: RowSpace
 ) -> np.ndarray | None:
@@ -108,10 +128,10 @@ def refine_gaze_point(
     """
     sqrt_w = np.sqrt(others.weights)[:, None]
 
-    def residuals(point: np.ndarray) -> np.ndarray:
-        return (others.added(kin.gaze_jacobian(name, point)).residual * sqrt_w).ravel()
+    def residuals(points: np.ndarray) -> np.ndarray:  # (B, 3) -> (B, T nv)
+        return np.array([(others.added(kin.gaze_jacobian(name, p)).residual * sqrt_w).ravel() for p in points])
 
-    sol = least_squares(residuals, start, method="lm", xtol=1e-10, ftol=1e-12, max_nfev=60)
+    sol = least_squares_lm(residuals, start, xtol=1e-10, ftol=1e-12, max_nfev=60)
     if kin.camera_points(name, sol.x)[:, 2].min() > MIN_DEPTH and 2.0 * sol.cost < current.residual_norm():
         return sol.x
     return None

@@ -49,9 +49,10 @@ class PoolKinematics:
         )
 
     def camera_points(self, name: str, point: np.ndarray) -> np.ndarray:
-        """The world point ``point`` in the camera frame of gaze task ``name`` at every sample (T, 3)."""
-        rel = point[None, :] - self.camera_positions[name]
-        return np.einsum("tji,tj->ti", self.camera_rotations[name], rel)
+        """The world point ``point`` (3,) in the camera frame of gaze task ``name`` at every sample (T, 3); for
+        points (B, 3), each of them (B, T, 3), with the same values as one at a time."""
+        rel = point[..., None, :] - self.camera_positions[name]
+        return np.einsum("tji,...tj->...ti", self.camera_rotations[name], rel)
 
     def gaze_jacobian(self, name: str, point: np.ndarray) -> np.ndarray:
         """Jacobian (T, 2, nv) of gaze task ``name`` when it gazes at world point ``point`` (3,) [m]."""
