@@ -46,12 +46,17 @@ def fixed_point(problem: SelectionProblem, pool: TaskPool, candidates: Candidate
     """Forward selection, then pruning and substitution, repeated to a fixed point (or a cycle)."""
     chosen: list[str] = []
     seen: set[frozenset[str]] = set()
+    settled: tuple[Candidates, list[str]] | None = None  # what the last pruning step found nothing to do on
     while True:
         candidates, chosen = forward(problem, candidates, chosen)
+        if settled is not None and settled[0] is candidates and settled[1] == chosen:
+            return chosen, candidates  # forward added nothing: pruning (deterministic) would find nothing again
         changed = False
         while True:
+            before = candidates
             candidates, pruned = prune_once(problem, pool, candidates, chosen)
             if pruned is None:
+                settled = (before, list(chosen)) if candidates is before else None
                 break
             chosen, changed = pruned, True
         if not changed or frozenset(chosen) in seen:  # a fixed point (or a cycle: stop there)
