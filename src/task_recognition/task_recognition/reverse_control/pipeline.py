@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import functools
 from dataclasses import dataclass, replace
 
@@ -56,12 +58,14 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     and the gazed points the selection settled on.
 
     BLAS runs on one thread meanwhile (for the whole process): the matrices are small (at most nv × samples),
-    where handing work to a second thread costs more than it saves — on a busy 2-core machine, much more.
+    where handing work to a second thread costs more than it saves — on a busy 2-core machine, much more. And the
+    process's allocator keeps freed memory for reuse (:func:`_reuse_freed_memory`).
     """
     options = options or RecognitionOptions()
     if options.epsilon is not None and not options.epsilon > 0.0:
         msg = f"epsilon must be > 0, got {options.epsilon}"
         raise TrajectoryError(msg)
+    _reuse_freed_memory()
     with _blas().limit(limits=1, user_api="blas"):
         return _recognize(trajectory, pool, options)
 
@@ -70,6 +74,27 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
 def _blas() -> ThreadpoolController:
     """The BLAS libraries loaded in this process (numpy's and scipy's), found once."""
     return ThreadpoolController()
+
+
+MMAP_THRESHOLD_BYTES = 32 << 20  # glibc's own ceiling of its dynamic mmap threshold (64-bit)
+TRIM_THRESHOLD_BYTES = 64 << 20  # ... and of its trim threshold (twice the former)
+
+
+@functools.cache
+def _reuse_freed_memory() -> bool:
+    """Set glibc's malloc to keep freed blocks of up to :data:`MMAP_THRESHOLD_BYTES` in the heap, and up to
+    :data:`TRIM_THRESHOLD_BYTES` of free heap, for reuse (once per process; False where the C library is not
+    glibc). An analysis allocates and frees arrays of 0.1–10 MB (T × rows × nv); by default glibc maps the
+    larger ones afresh and returns freed heap to the kernel, so every analysis page-faults its working set in
+    again: 3.7k page faults and 14 ms of system time in a 2b analysis of 500 samples, none with these settings.
+    The values are those glibc's dynamic thresholds reach by themselves after freeing one 32 MB block."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.gnu_get_libc_version  # glibc only: mallopt's parameter numbers are glibc's
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3  # <malloc.h>
+    return bool(libc.mallopt(m_mmap_threshold, MMAP_THRESHOLD_BYTES) and libc.mallopt(m_trim_threshold, TRIM_THRESHOLD_BYTES))
 
 
 def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions) -> RecognitionResult:
