@@ -11,7 +11,15 @@ from .discretisation import VelocityErrors
 from .kinematics import PoolKinematics
 from .noise_floor import NoiseFloor
 from .regularisation import RegularisationColumns
-from .row_space import RowFactorisation, RowSpace, StackFit, sample_contributions, stack_fit, unique_contributions
+from .row_space import (
+    RowFactorisation,
+    RowSpace,
+    StackFit,
+    residuals_without_each,
+    sample_contributions,
+    stack_fit,
+    unique_contributions,
+)
 
 
 class SelectionProblem:
@@ -87,6 +95,22 @@ class SelectionProblem:
         reg = self.regularisation
         regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
         return dict(zip(names, unique_contributions(rows, self.motion.velocities, self.weights, regressors, upper)))
+
+    def floors_without_each(self, candidates: Candidates, names: list[str]) -> dict[str, tuple[float, float]] | None:
+        """For each task of ``names``: the residual ∫‖P q̇‖² dt of the set without it and that set's noise floor
+        ε (:meth:`NoiseFloor.epsilon`), from the one factorisation of ``names``
+        (:func:`row_space.residuals_without_each`) instead of one row space per removal. None when the rows are
+        dependent, or for data with velocity noise (whose floor needs each set's own projector)."""
+        rows = self.rows_of(candidates, names)
+        if rows is None or self.motion.velocity_noise_cov.any():
+            return None
+        reg, errors = self.regularisation, self.noise.errors
+        regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
+        fields = np.zeros((0,) + self.motion.velocities.shape) if errors is None else errors.fields
+        residuals, outside = residuals_without_each(rows, self.motion.velocities, self.weights, fields, regressors, upper)
+        noise = self.noise
+        return {n: (float(r), noise.epsilon_of_noise(0.0, noise.errors_beyond_noise(o, 0.0)))
+                for n, r, o in zip(names, residuals, outside)}
 
     def sample_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, np.ndarray]:
         """For each task of ``names``, at every sample: ‖P_{names without it} q̇‖² − ‖P_names q̇‖² (T,), the motion

@@ -102,14 +102,19 @@ def prune_once(
     current = problem.space_of(candidates, chosen).residual_norm()
     unique = problem.unique_contributions(candidates, chosen)
     at_floor = exact and current <= noise.epsilon(problem.space_of(candidates, chosen))  # the same for every name
+    floors = problem.floors_without_each(candidates, chosen) if at_floor else None
     for name in reversed(chosen):
         dim = candidates[name].dim
         rest = [n for n in chosen if n != name]
         if not noise.significant(unique[name], dim) or not _above_errors(problem, candidates, chosen, name, unique[name]):
             return candidates, rest
         if at_floor:
-            without = problem.space_of(candidates, rest)
-            if without.residual_norm() <= noise.epsilon(without):  # exact data explained to its floor without it
+            if floors is not None:
+                residual, epsilon = floors[name]
+            else:
+                without = problem.space_of(candidates, rest)
+                residual, epsilon = without.residual_norm(), noise.epsilon(without)
+            if residual <= epsilon:  # exact data explained to its floor without it
                 return candidates, rest
         for smaller in pool.subsumed_by(name):
             if smaller in chosen or smaller not in candidates:

@@ -300,20 +300,44 @@ def unique_contributions(
     upper: np.ndarray | None = None,
 ) -> list[float]:
     """For each block of ``rows`` after the first: how much ∫‖P (q̇ − D c)‖² dt rises when only that block is
-    removed.
-
-    With G the Gram matrix of all rows (unit rows), B = G⁻¹ J [q̇ D] the least-squares coefficients and
-    H = G⁻¹, removing block c lowers the explained moments by B_cᵀ (H_cc)⁻¹ B_c at each sample — one inverse
-    per sample for all blocks, instead of one row space per removal.
+    removed (the moments of :func:`_moments_without_each` for the columns [q̇ D]).
     """
+    values = regularised_residuals(_moments_without_each(rows, _columns(velocities, regressors), weights), upper)[0]
+    return (values[1:] - values[0]).tolist()
+
+
+def residuals_without_each(
+    rows: "RowFactorisation",
+    velocities: np.ndarray,
+    weights: np.ndarray,
+    errors: np.ndarray,
+    regressors: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each block of ``rows`` after the first, with only that block removed (projector P'): the residual
+    ∫‖P' (q̇ − D c)‖² dt (n,) and, for each of K velocity-error fields e (``errors`` (K, T, nv)), Σ_t w_t ‖P' e_t‖²
+    (n, K) — what :meth:`NoiseFloor.outside` gives on the row space of the set without that block. From the one
+    factorisation, as :func:`unique_contributions` (the error fields are columns of the moments too)."""
     columns = _columns(velocities, regressors)
-    projected = rows.rows @ columns  # (T, m, 1+m')
+    c = columns.shape[2]
+    every = np.concatenate([columns, np.moveaxis(errors, 0, 2)], axis=2)  # [q̇ D e₁ … e_K] (T, nv, c + K)
+    moments = _moments_without_each(rows, every, weights)[1:]
+    values = regularised_residuals(np.ascontiguousarray(moments[:, :c, :c]), upper)[0]
+    return values, np.diagonal(moments[:, c:, c:], axis1=1, axis2=2)
+
+
+def _moments_without_each(rows: "RowFactorisation", columns: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Σ_t w_t (P C)ᵀ (P C) for the columns C (T, nv, c): with P the projector of all the blocks of ``rows``,
+    then of all but each block after the first (1 + n, c, c).
+
+    With G the Gram matrix of all rows (unit rows), B = G⁻¹ J C the least-squares coefficients and H = G⁻¹,
+    removing block c lowers the explained moments by B_cᵀ (H_cc)⁻¹ B_c at each sample — one inverse per sample
+    for all blocks, instead of one row space per removal."""
+    projected = rows.rows @ columns  # (T, m, c)
     removals = rows.removals(projected)
     total = weighted_moments(weights, columns, columns)
     left = total - weighted_moments(weights, projected, removals.beta)
-    moments = [left] + [left + weighted_moments(weights, b, h_b) for b, h_b in removals]
-    values = regularised_residuals(np.array(moments), upper)[0]
-    return (values[1:] - values[0]).tolist()
+    return np.array([left] + [left + weighted_moments(weights, b, h_b) for b, h_b in removals])
 
 
 def sample_contributions(rows: "RowFactorisation", velocities: np.ndarray) -> list[np.ndarray]:
