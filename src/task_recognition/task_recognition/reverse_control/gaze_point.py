@@ -129,7 +129,8 @@ def refine_gaze_point(
     sqrt_w = np.sqrt(others.weights)[:, None]
 
     def residuals(points: np.ndarray) -> np.ndarray:  # (B, 3) -> (B, T nv)
-        return np.array([(others.added(kin.gaze_jacobian(name, p)).residual * sqrt_w).ravel() for p in points])
+        spaces = others.added_each([kin.gaze_jacobian(name, p) for p in points])
+        return np.array([(space.residual * sqrt_w).ravel() for space in spaces])
 
     sol = least_squares_lm(residuals, start, xtol=1e-10, ftol=1e-12, max_nfev=60)
     if kin.camera_points(name, sol.x)[:, 2].min() > MIN_DEPTH and 2.0 * sol.cost < current.residual_norm():

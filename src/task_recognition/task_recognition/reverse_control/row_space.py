@@ -147,27 +147,6 @@ class RowSpace:
         self._fit()
         return self._norm
 
-    def _new_directions(self, jacobian: np.ndarray) -> np.ndarray:
-        """Orthonormal directions (T, nv, k) that the rows of ``jacobian`` (T, k, nv) add to the basis."""
-        w = np.swapaxes(jacobian, 1, 2)  # (T, nv, k)
-        scale = np.sum(w**2, axis=(1, 2))  # (T,)
-        if self.basis.shape[2]:
-            basis_t = np.swapaxes(self.basis, 1, 2)
-            for _ in range(2):  # twice is enough (Kahan–Parlett)
-                w = w - self.basis @ (basis_t @ w)
-        gram = np.swapaxes(w, 1, 2) @ w  # (T, k, k)
-        floor = RANK_TOLERANCE * np.maximum(scale, 1e-300)  # (T,)
-        try:  # independent rows (the usual case): W L⁻ᵀ with G = L Lᵀ is orthonormal
-            chol = np.linalg.cholesky(gram)
-            if np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > floor[:, None]):
-                return w @ np.swapaxes(np.linalg.inv(chol), 1, 2)  # k × k inverses: cheaper than k × nv solves
-        except np.linalg.LinAlgError:
-            pass
-        eigval, eigvec = np.linalg.eigh(gram)  # rank-revealing path: drop directions already in the basis
-        keep = eigval > floor[:, None]
-        inv_sqrt = np.where(keep, 1.0 / np.sqrt(np.where(keep, eigval, 1.0)), 0.0)
-        return w @ (eigvec * inv_sqrt[:, None, :])
-
     def reductions(self, jacobians: list[np.ndarray]) -> np.ndarray:
         """How much ∫‖P (q̇ − D c)‖² dt would decrease if the rows of each of ``jacobians`` (T, k, nv) were
         projected out (one value per Jacobian).
@@ -198,7 +177,20 @@ class RowSpace:
 
     def added(self, jacobian: np.ndarray) -> "RowSpace":
         """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
-        directions = self._new_directions(jacobian)
+        return self._extended(new_directions(self.basis, jacobian))
+
+    def added_each(self, jacobians: list[np.ndarray]) -> list["RowSpace"]:
+        """``[self.added(j) for j in jacobians]``, with the same values: the Gram–Schmidt steps of all of them run
+        as one batch (the basis repeated along the samples) when every one takes the independent-rows path, else
+        one by one (the rank-revealing path of one must not change the others')."""
+        count = len(jacobians)
+        directions = new_directions(np.concatenate([self.basis] * count), np.concatenate(jacobians), independent_only=True)
+        if directions is None:
+            return [self.added(j) for j in jacobians]
+        return [self._extended(d) for d in np.split(directions, count)]
+
+    def _extended(self, directions: np.ndarray) -> "RowSpace":
+        """A new row space with the orthonormal ``directions`` (T, nv, k), orthogonal to the basis, added."""
         out = RowSpace.__new__(RowSpace)
         out.weights = self.weights
         out.upper = self.upper
@@ -206,6 +198,32 @@ class RowSpace:
         coords = np.swapaxes(directions, 1, 2) @ self.columns  # (T, k, 1+m)
         out._set_columns(self.columns - directions @ coords)
         return out
+
+
+def new_directions(basis: np.ndarray, jacobian: np.ndarray, independent_only: bool = False) -> np.ndarray | None:
+    """Orthonormal directions (T, nv, k) that the rows of ``jacobian`` (T, k, nv) add to ``basis`` (T, nv, r), each
+    sample on its own; with ``independent_only``, None unless the rows are independent of the basis at every
+    sample (the Cholesky path: no rank-revealing eigen-decomposition)."""
+    w = np.swapaxes(jacobian, 1, 2)  # (T, nv, k)
+    scale = np.sum(w**2, axis=(1, 2))  # (T,)
+    if basis.shape[2]:
+        basis_t = np.swapaxes(basis, 1, 2)
+        for _ in range(2):  # twice is enough (Kahan–Parlett)
+            w = w - basis @ (basis_t @ w)
+    gram = np.swapaxes(w, 1, 2) @ w  # (T, k, k)
+    floor = RANK_TOLERANCE * np.maximum(scale, 1e-300)  # (T,)
+    try:  # independent rows (the usual case): W L⁻ᵀ with G = L Lᵀ is orthonormal
+        chol = np.linalg.cholesky(gram)
+        if np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > floor[:, None]):
+            return w @ np.swapaxes(np.linalg.inv(chol), 1, 2)  # k × k inverses: cheaper than k × nv solves
+    except np.linalg.LinAlgError:
+        pass
+    if independent_only:
+        return None
+    eigval, eigvec = np.linalg.eigh(gram)  # rank-revealing path: drop directions already in the basis
+    keep = eigval > floor[:, None]
+    inv_sqrt = np.where(keep, 1.0 / np.sqrt(np.where(keep, eigval, 1.0)), 0.0)
+    return w @ (eigvec * inv_sqrt[:, None, :])
 
 
 def weighted_moments(weights: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
