@@ -61,23 +61,25 @@ class PoolKinematics:
         return image_jacobian(p_c, self.camera_jacobians[name])
 
 
-def pool_kinematics(motion: Motion, pool: TaskPool, names: list[str] | None = None) -> PoolKinematics:
+def pool_kinematics(motion: Motion, pool: TaskPool, names: list[str] | None = None, data: pin.Data | None = None) -> PoolKinematics:
     """Jacobians of the support and of the pool tasks ``names`` (default: all, in pool order) at every sample of
     ``motion``: one pinocchio pass per sample for all tasks (:func:`frame_samples`), then each task's Jacobian
-    for all samples at once (:func:`stacked_jacobian`)."""
+    for all samples at once (:func:`stacked_jacobian`). ``data``: pinocchio work space of ``pool.robot``'s model
+    to reuse (``createData`` costs as much as ~35 samples of the whole pool's pass), overwritten."""
     robot = pool.robot
+    data = robot.model.createData() if data is None else data
     mask = robot.controlled_mask
     wanted = pool.names if names is None else [n for n in pool.names if n in names]
     tasks = {task.name: copy.copy(task) for task in pool.tasks if task.name in wanted}
     support = copy.copy(pool.support)
-    conf0 = Configuration(robot, motion.configurations[0])
+    conf0 = Configuration(robot, motion.configurations[0], data)
     initial: dict[str, object] = {}
     for name, task in tasks.items():
         if not isinstance(task, GazeTask):
             task.hold(conf0)
             initial[name] = task.get_target()
     support.hold(conf0)
-    samples = frame_samples(robot, motion.configurations, [support, *tasks.values()])
+    samples = frame_samples(robot, motion.configurations, [support, *tasks.values()], data)
     jac = {name: stacked_jacobian(task, samples) * mask for name, task in tasks.items() if not isinstance(task, GazeTask)}
     gaze = [name for name, task in tasks.items() if isinstance(task, GazeTask)]
     frame = {name: tasks[name].frame_id for name in gaze}
@@ -105,13 +107,13 @@ class FrameSamples:
     com_jacobian: np.ndarray | None
 
 
-def frame_samples(robot: RobotModel, configurations: np.ndarray, tasks: list[Task]) -> FrameSamples:
+def frame_samples(robot: RobotModel, configurations: np.ndarray, tasks: list[Task], data: pin.Data | None = None) -> FrameSamples:
     """One pinocchio pass per configuration (``computeJointJacobians``, then each frame the tasks read:
     ``updateFramePlacement``, ``getFrameJacobian``; ``jacobianCenterOfMass`` from the same joint placements),
     with the per-sample pinocchio work of the tasks' Jacobians (``Jlog6``/``Jlog3`` of their errors) in the same
-    pass. ``tasks`` hold their targets (:meth:`Task.hold`)."""
+    pass. ``tasks`` hold their targets (:meth:`Task.hold`); ``data`` is a work space to reuse (overwritten)."""
     model = robot.model
-    data = model.createData()
+    data = model.createData() if data is None else data
     count, nv = configurations.shape[0], model.nv
     local = pin.ReferenceFrame.LOCAL
     frames = sorted({f for task in tasks for f in _frames(task)})

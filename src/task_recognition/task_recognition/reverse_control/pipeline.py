@@ -120,7 +120,8 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         warnings.append(bound_warning(bounded, pool.robot))
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
     coarse_motion = motion.every(step)
-    coarse_kin = pool_kinematics(coarse_motion, pool)
+    data = pool.robot.model.createData()  # one pinocchio work space for both passes
+    coarse_kin = pool_kinematics(coarse_motion, pool, data=data)
     if mask is not None:
         coarse_kin = masked_kinematics(coarse_kin, mask[::step])
     coarse = SelectionProblem(
@@ -130,7 +131,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     chosen, coarse_candidates, separation = select(method, coarse, pool)
     if separation is not None:
         warnings.append(separation_warning(separation))
-    kin = pool_kinematics(motion, pool, chosen)  # the support and the selected tasks only, on every sample
+    kin = pool_kinematics(motion, pool, chosen, data)  # the support and the selected tasks only, on every sample
     if mask is not None:
         kin = masked_kinematics(kin, mask)
     candidates = build_candidates(kin, motion, {n: p for n, p in coarse_candidates.gaze_points.items() if n in chosen})
