@@ -11,6 +11,7 @@ One module per job; :func:`recognize` = prepare → select → report (:mod:`.pi
 =================  ==========================================================================================
 ``behaviour``      the exponential behaviour model and its fit (eq. 8)
 ``row_space``      row spaces of stacked Jacobians, motion left in their null space (eq. 3–4)
+``factorisation``  one factorisation of a set's stacked rows per sample: its prefixes and removals (eq. 4)
 ``kinematics``     the pool's Jacobians and camera placements along the motion (pinocchio)
 ``gaze_point``     the point a gaze task looks at: estimated from the image trajectory, refined on a row space
 ``candidates``     the pool tasks as the selection sees them (Jacobians, own-space velocities, noise levels)

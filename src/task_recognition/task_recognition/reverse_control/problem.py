@@ -11,15 +11,16 @@ from .discretisation import VelocityErrors
 from .kinematics import PoolKinematics
 from .noise_floor import NoiseFloor
 from .regularisation import RegularisationColumns
-from .row_space import (
+from .factorisation import (
     RowFactorisation,
-    RowSpace,
     StackFit,
+    fit_columns,
     residuals_without_each,
     sample_contributions,
     stack_fit,
     unique_contributions,
 )
+from .row_space import RowSpace
 
 
 class SelectionProblem:
@@ -87,7 +88,7 @@ class SelectionProblem:
 
     def unique_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, float]:
         """For each task of ``names``: R(names without it) − R(names), the motion only it explains
-        (:func:`row_space.unique_contributions`; by one row space per removal if the rows are dependent)."""
+        (:func:`factorisation.unique_contributions`; by one row space per removal if the rows are dependent)."""
         rows = self.rows_of(candidates, names)
         if rows is None:
             current = self.space_of(candidates, names).residual_norm()
@@ -99,22 +100,22 @@ class SelectionProblem:
     def floors_without_each(self, candidates: Candidates, names: list[str]) -> dict[str, tuple[float, float]] | None:
         """For each task of ``names``: the residual ∫‖P q̇‖² dt of the set without it and that set's noise floor
         ε (:meth:`NoiseFloor.epsilon`), from the one factorisation of ``names``
-        (:func:`row_space.residuals_without_each`) instead of one row space per removal. None when the rows are
+        (:func:`factorisation.residuals_without_each`) instead of one row space per removal. None when the rows are
         dependent, or for data with velocity noise (whose floor needs each set's own projector)."""
         rows = self.rows_of(candidates, names)
         if rows is None or self.motion.velocity_noise_cov.any():
             return None
         reg, errors = self.regularisation, self.noise.errors
         regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
-        fields = np.zeros((0,) + self.motion.velocities.shape) if errors is None else errors.fields
-        residuals, outside = residuals_without_each(rows, self.motion.velocities, self.weights, fields, regressors, upper)
+        columns = fit_columns(self.motion.velocities, regressors, None if errors is None else errors.fields)
+        residuals, outside = residuals_without_each(rows, columns, self.weights, upper)
         noise = self.noise
         return {n: (float(r), noise.epsilon_of_noise(0.0, noise.errors_beyond_noise(o, 0.0)))
                 for n, r, o in zip(names, residuals, outside)}
 
     def sample_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, np.ndarray]:
         """For each task of ``names``, at every sample: ‖P_{names without it} q̇‖² − ‖P_names q̇‖² (T,), the motion
-        only it explains there (:func:`row_space.sample_contributions`; by one row space per removal if the rows
+        only it explains there (:func:`factorisation.sample_contributions`; by one row space per removal if the rows
         are dependent). Per-sample residuals are those of q̇ alone: for a problem without regularisation."""
         rows = self.rows_of(candidates, names)
         if rows is None:
@@ -124,7 +125,7 @@ class SelectionProblem:
 
     def stack_fit(self, candidates: Candidates, names: list[str]) -> StackFit:
         """The :class:`StackFit` of the support and the tasks ``names`` (in order) on this problem's samples
-        (:func:`row_space.stack_fit`, with the systematic velocity errors of the noise floor as its error fields;
+        (:func:`factorisation.stack_fit`, with the systematic velocity errors of the noise floor as its error fields;
         by one row space per prefix if the rows are dependent)."""
         motion, reg = self.motion, self.regularisation
         regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)

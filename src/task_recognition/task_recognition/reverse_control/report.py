@@ -13,7 +13,8 @@ from .candidates import Candidate, Candidates
 from .paper import paper_fits
 from .problem import SelectionProblem
 from .regularisation import describe
-from .row_space import StackFit, regularised_residual
+from .factorisation import StackFit
+from .row_space import regularised_residual
 
 
 def report(
