@@ -1,0 +1,67 @@
+"""The batched computations behind the analysis's speed give the values of the one-at-a-time ones they replace:
+the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit),
+row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), and each
+"set without one block" read from the set's one factorisation (to round-off)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from task_recognition.reverse_control.factorisation import RowFactorisation, fit_columns, residuals_without_each
+from task_recognition.reverse_control.gaze_point import least_squares_lm
+from task_recognition.reverse_control.row_space import RowSpace
+
+RNG_SEED = 3
+
+
+def test_lm_with_batched_forward_differences_is_scipys_two_point_lm_bit_for_bit() -> None:
+    """Same steps, same Jacobians, so the same iterates: the solution and its cost are equal, not close."""
+    times = np.linspace(0.0, 2.0, 40)
+    target = 0.7 * np.exp(-1.9 * times) + 0.05 * np.sin(7.0 * times)  # not exactly of the model: a residual is left
+
+    def residuals(x: np.ndarray) -> np.ndarray:  # (B, 3) -> (B, 40)
+        return x[:, :1] * np.exp(-x[:, 1:2] * times) + x[:, 2:3] - target
+
+    x0 = np.array([1.0, 0.5, -0.1])
+    reference = least_squares(lambda x: residuals(x[None, :])[0], x0, jac="2-point", method="lm", xtol=1e-10)
+    batched = least_squares_lm(residuals, x0, xtol=1e-10)
+    assert reference.nfev > 5  # a real iteration, not a start at the optimum
+    assert np.array_equal(batched.x, reference.x) and batched.cost == reference.cost
+
+
+def _space(rng: np.random.Generator, samples: int, nv: int) -> RowSpace:
+    weights = rng.uniform(0.5, 1.5, samples)
+    return RowSpace(rng.normal(size=(samples, nv)), weights).added(rng.normal(size=(samples, 2, nv)))
+
+
+def test_row_spaces_added_as_one_batch_equal_those_added_one_by_one() -> None:
+    """Bit for bit: with independent rows (one batch), and when one Jacobian repeats rows already in the basis
+    (the rank-revealing path of that one must not change the others')."""
+    rng = np.random.default_rng(RNG_SEED)
+    base = _space(rng, 30, 7)
+    independent = [rng.normal(size=(30, 2, 7)) for _ in range(3)]
+    dependent = np.swapaxes(base.basis, 1, 2)[:, :1] @ np.eye(7)  # a row of the basis itself, at every sample
+    for jacobians in (independent, independent + [np.concatenate([dependent, rng.normal(size=(30, 1, 7))], axis=1)]):
+        for batched, single in zip(base.added_each(jacobians), [base.added(j) for j in jacobians]):
+            assert np.array_equal(batched.basis, single.basis)
+            assert np.array_equal(batched.residual, single.residual)
+
+
+def test_residual_and_error_fields_without_each_block_equal_those_of_row_spaces_without_it() -> None:
+    """For each block after the first (the support), removed alone: ∫‖P' q̇‖² dt and Σ w ‖P' e‖² of two error
+    fields from the one factorisation equal those of the row space built from the other blocks."""
+    rng = np.random.default_rng(RNG_SEED)
+    samples, nv = 25, 10
+    blocks = [rng.normal(size=(samples, k, nv)) for k in (3, 2, 3, 1)]
+    velocities, weights = rng.normal(size=(samples, nv)), rng.uniform(0.5, 1.5, samples)
+    errors = rng.normal(size=(2, samples, nv))
+    values, outside = residuals_without_each(RowFactorisation.of(blocks), fit_columns(velocities, None, errors), weights)
+    for i in range(1, len(blocks)):
+        space = RowSpace(velocities, weights)
+        for block in blocks[:i] + blocks[i + 1:]:
+            space = space.added(block)
+        inside = np.einsum("tnk,etn->etk", space.basis, errors)
+        expected = np.sum(weights * (np.sum(errors**2, axis=2) - np.sum(inside**2, axis=2)), axis=1)
+        np.testing.assert_allclose(values[i - 1], space.residual_norm(), rtol=1e-9)
+        np.testing.assert_allclose(outside[i - 1], expected, rtol=1e-9)
