@@ -51,6 +51,7 @@ class Listener:
         self.executor.add_node(self.node)
         self.messages: dict[str, list[Any]] = {}
         self.arrivals: dict[str, list[float]] = {}
+        self.subscriptions: dict[str, Any] = {}
 
     def subscribe(self, msg_type: Any, topic: str, qos: Any, raw: bool = False) -> None:
         self.messages.setdefault(topic, [])
@@ -60,7 +61,12 @@ class Listener:
             self.messages[topic].append(msg)
             self.arrivals[topic].append(time.monotonic())
 
-        self.node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+
+    def matched(self, *topics: str) -> bool:
+        """Whether each subscription of ``topics`` is matched with a publisher: a volatile subscription only gets
+        what is published after that (wait for it before the publisher's first message is due)."""
+        return all(self.subscriptions[topic].get_publisher_count() > 0 for topic in topics)
 
     def spin_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s

@@ -32,12 +32,14 @@ def test_sot_sim_to_recognizer_gives_the_scenario_task_set_and_a_late_subscriber
         ros.subscribe(String, "/recognizer/report", _qos())
         ros.subscribe(String, "/ground_truth", _qos())
         ros.subscribe(DiagnosticArray, "/recognizer/segments", 10)
+        assert ros.spin_until(lambda: ros.matched("/recognizer/segments"), 20.0), "~/segments not matched"
         with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2b", *FAST_SIM])):
             arrived = ros.spin_until(lambda: ros.messages["/recognizer/detected_tasks"] and
                                      ros.messages["/recognizer/report"] and ros.messages["/ground_truth"] and
                                      ros.messages["/recognizer/segments"], 25.0)
         log = (tmp_path / "recognizer.log").read_text()
-        assert arrived, f"no result; recognizer log:\n{log[-1500:]}"
+        missing = [topic for topic, got in ros.messages.items() if not got]
+        assert arrived, f"nothing on {missing}; recognizer log:\n{log[-1500:]}"
         truth = json.loads(ros.messages["/ground_truth"][-1].data)
         result = ros.messages["/recognizer/detected_tasks"][-1]
         names = [status.name for status in result.status]
@@ -142,7 +144,8 @@ def test_a_robot_standing_still_is_reported_at_rest_on_every_output(ros_env: dic
         ros.subscribe(DiagnosticArray, "/diagnostics", 100)
         publisher = ros.node.create_publisher(JointState, "/joint_states", stream_qos(1000))
         log = tmp_path / "recognizer.log"
-        assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1, 20.0), log.read_text()
+        assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1 and
+                              ros.matched("/recognizer/segments", "/diagnostics"), 20.0), log.read_text()
         for k in range(400):  # 2 s at 200 Hz
             msg = JointState(name=list(posture.joint_names), position=[float(v) for v in posture.positions[0]])
             msg.header.stamp = ns_to_stamp(1_700_000_000_000_000_000 + k * 5_000_000)
