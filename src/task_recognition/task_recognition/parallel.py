@@ -107,9 +107,13 @@ def dask_client(jobs: int, scheduler: str | None = None, preload: Sequence[str] 
         return
     # the scheduler's HTTP endpoints (health checks) move to a free port when 8787 is taken: nothing to report
     warnings.filterwarnings("ignore", message="Port 8787 is already in use", category=UserWarning)
+    # Dask's own logs only at CRITICAL: a task's exception reaches the caller through its future and a lost worker
+    # as KilledWorker, while at ERROR the workers log a heartbeat that raced the scheduler's close on exit
+    # ("Failed to communicate with scheduler during heartbeat", a traceback on the user's terminal, seen once in
+    # a fresh-clone test run of `batch --jobs 2`)
     with dask.config.set(local_worker_config()):  # read by the nannies when they are made
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR)
+                               scheduler_port=0, dashboard_address=None, silence_logs=logging.CRITICAL)
     try:
         with Client(cluster) as client:
             yield client
