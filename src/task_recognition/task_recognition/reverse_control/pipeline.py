@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import functools
 from dataclasses import dataclass, replace
 
@@ -89,7 +88,7 @@ def _reuse_freed_memory() -> bool:
     again: 3.7k page faults and 14 ms of system time in a 2b analysis of 500 samples, none with these settings.
     The values are those glibc's dynamic thresholds reach by themselves after freeing one 32 MB block."""
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc = ctypes.CDLL(None)  # the process's own symbols, the C library's among them (no ldconfig run)
         libc.gnu_get_libc_version  # glibc only: mallopt's parameter numbers are glibc's
     except (OSError, AttributeError):
         return False
