@@ -109,3 +109,11 @@ def test_a_wrong_set_reported_as_explained_is_counted_and_an_unexplained_one_is_
 def test_cli_rejects_mocap_with_family():
     with pytest.raises(ConfigError, match="--mocap is --family mocap"):
         accuracy.main(["--mocap", "--family", "paper"])
+
+
+def test_cached_motions_of_different_families_and_mocap_levels_never_share_a_file():
+    """The mocap family's three noise levels reuse the paper / random names and seeds: each (family, level,
+    motion, seed) must still get its own cache file, or a cached run scores one level three times."""
+    specs = [s for name in ("paper", "random", "mocap") for s in load_family(name).specs(3, 1)]
+    paths = {accuracy.cache_path(s, "/cache") for s in specs}
+    assert len(paths) == len(specs)

@@ -83,7 +83,7 @@ def cached_motion(spec: MotionSpec, family, pool: TaskPool, cache: str | None) -
     ``sot_sim`` changes)."""
     if cache is None:
         return family.build(spec, pool)
-    path = Path(cache) / f"{spec.name.replace(' ', '_')}_s{spec.seed}.pkl"
+    path = cache_path(spec, cache)
     if path.exists():
         with path.open("rb") as f:
             return pickle.load(f)
@@ -94,6 +94,13 @@ def cached_motion(spec: MotionSpec, family, pool: TaskPool, cache: str | None) -
         pickle.dump(motion, f)
     partial.replace(path)  # atomic: a parallel worker never reads half a file
     return motion
+
+
+def cache_path(spec: MotionSpec, cache: str) -> Path:
+    """The file of ``spec``'s motion in the directory ``cache``: its name (or the ``cache_name`` a family gives
+    when names repeat across its sections) and its seed."""
+    name = spec.params.get("cache_name", spec.name)
+    return Path(cache) / f"{name.replace(' ', '_').replace('/', '_')}_s{spec.seed}.pkl"
 
 
 def switches_found(cases: list[Case], method: str, tolerance_s: float = SWITCH_TOLERANCE_S) -> dict:

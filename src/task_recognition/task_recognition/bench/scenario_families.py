@@ -140,7 +140,11 @@ class MocapMotions:
             for source, source_specs in by_source.items():
                 for k, base in enumerate(source_specs):
                     params = {**base.params, "source": source, "level": [position_std_m, orientation_std_deg],
-                              "section": f"{level}: {self.sources[source].description}"}
+                              "section": f"{level}: {self.sources[source].description}",
+                              # the three levels share names and seeds, and the names are the paper / random
+                              # families' own: the cache needs the family and the level in its file name
+                              "cache_name": f"mocap {position_std_m * 1000.0:g}mm {orientation_std_deg:g}deg "
+                                            f"{base.name}"}
                     specs.append(MotionSpec(self.name, base.name, seed + k, params))
         return specs
 
