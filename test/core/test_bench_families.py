@@ -89,7 +89,7 @@ def test_report_lists_excluded_motions_and_scores_only_the_others(pool):
     text = format_report({"sections": sections, "elapsed_s": 1.0})
     assert "## f motions (2 motions)" in text
     assert "excluded from scoring: 1 of 3 motions (fell: m1)" in text
-    assert "| robust | 1/2 (50.0 %) | 1 |" in text  # m2 is wrong and reported explained
+    assert "| robust | 1/2 (50.0 %) | 1 | 0 |" in text  # m2 is wrong and reported explained, no right set flagged
     assert "| robust | 1/1 (100.0 %) |" in text  # its switch is found
 
 
@@ -97,11 +97,14 @@ def test_a_wrong_set_reported_as_explained_is_counted_and_an_unexplained_one_is_
     wrong_but_explained = _result(["com", "gaze"])
     wrong_and_flagged = _result(["com"])
     wrong_and_flagged.explained = False
+    right_but_flagged = _result(["com"])
+    right_but_flagged.explained = False
     cases = [Case("m0", ["com"], {}, {}, {"robust": _result(["com"])}, family="f", section="f"),
              Case("m1", ["com"], {}, {}, {"robust": wrong_but_explained}, family="f", section="f"),
-             Case("m2", ["com", "head"], {}, {}, {"robust": wrong_and_flagged}, family="f", section="f")]
+             Case("m2", ["com", "head"], {}, {}, {"robust": wrong_and_flagged}, family="f", section="f"),
+             Case("m3", ["com"], {}, {}, {"robust": right_but_flagged}, family="f", section="f")]
     summary = report_sections(cases, ["robust"], pool)[0]["methods"]["robust"]
-    assert (summary["exact"], summary["wrong_explained"]) == (1, 1)
+    assert (summary["exact"], summary["wrong_explained"], summary["right_flagged"]) == (2, 1, 1)
     assert [(f["case"], f["explained"], f["missed"]) for f in summary["failures"]] == [("m1", True, []), ("m2", False, ["head"])]
     assert list(summary["failures"][0]["spurious"]) == ["gaze"]
 

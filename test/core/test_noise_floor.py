@@ -185,3 +185,30 @@ def test_a_minimum_jerk_gaze_is_found_as_gaze_not_as_head(pool: TaskPool):
     assert sorted(result.names) == ["chest", "gaze"] == sorted(motion.truth)
     gaze = next(t for t in result.tasks if t.name == "gaze")
     assert np.linalg.norm(np.asarray(gaze.gazed_point) - motion.truth_targets["gaze"][:3]) < 1e-3
+
+
+def test_on_exact_data_the_verdict_is_epsilon_and_on_noisy_data_it_is_tighter():
+    """``explains`` is ``residual <= ε`` when there is no noise (exact data: ε has no margin to tighten); with
+    velocity noise, a residual below ε (twice the expected noise) but above 1.3 times the expected noise is not
+    explained: it is motion no task was significant on."""
+    weights = np.full(100, 0.01)
+    exact = NoiseFloor(weights, np.zeros((3, 3)), 0.0, 1e-9, None)
+    epsilon = exact.epsilon_of_noise(0.0, 1e-4)
+    assert exact.explains(epsilon, 0.0, 1e-4) and not exact.explains(1.0001 * epsilon, 0.0, 1e-4)
+    noisy = NoiseFloor(weights, np.eye(3) * 1e-3, 1e-3, 1e-9, None, smoothed=True)
+    expected = 1e-3 + 1e-9
+    assert noisy.explains(1.25 * expected, 1e-3) and not noisy.explains(1.35 * expected, 1e-3)
+    assert 1.35 * expected < noisy.epsilon_of_noise(1e-3)  # below ε: the old verdict said "explained"
+    assert NoiseFloor(weights, np.eye(3) * 1e-3, 1e-3, 1e-9, 5e-3, smoothed=True).explains(4e-3, 1e-3)  # the user's ε
+
+
+def test_a_task_missed_below_the_noise_floor_of_mocap_data_is_not_reported_explained(pool: TaskPool):
+    """Mocap random stack 008 (tuning seed 0, 0.5 mm / 0.25°): right_screw and two_feet each explain less than
+    ε, so selection stops at {chest, gaze}; what those leave is 1.35 times the noise expected, so the result
+    must say the motion is not explained (it was reported explained with two tasks missing)."""
+    family = load_family("mocap")
+    spec = next(s for s in family.specs(9, 0) if s.name == "random 008" and s.params["level"] == [0.0005, 0.25])
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert set(result.names) < set(motion.truth)
+    assert not result.explained

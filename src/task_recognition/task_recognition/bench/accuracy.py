@@ -138,6 +138,9 @@ def summarise(cases: list[Case], method: Method, pool: TaskPool) -> dict:
     # never confidently wrong: a wrong set must come with explained = false
     wrong_explained = sum(sorted(c.found[method.value].names) != sorted(c.truth) and c.found[method.value].explained
                           for c in cases)
+    # the price of that rule: a right set that comes with explained = false
+    right_flagged = sum(sorted(c.found[method.value].names) == sorted(c.truth) and not c.found[method.value].explained
+                        for c in cases)
     per_task = {}
     for name in pool.names:
         tp = sum(name in c.truth and name in c.found[method.value].names for c in cases)
@@ -171,6 +174,7 @@ def summarise(cases: list[Case], method: Method, pool: TaskPool) -> dict:
         "exact": exact,
         "exact_rate": exact / len(cases) if cases else None,
         "wrong_explained": wrong_explained,
+        "right_flagged": right_flagged,
         "per_task": per_task,
         "gain_rel_error_pct": stats(gain_err, 100.0),
         "gains_within_2pct": (float(np.mean(np.asarray(gain_err) <= 0.02)) if gain_err else None),
@@ -208,14 +212,14 @@ def _format_section(section: dict) -> list[str]:
     scored = section["motions"] - len(section["excluded"])
     lines.append(f"## {section['section']} ({scored} motions)")
     if methods:
-        lines.append("| method | exact sets | wrong but explained | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
-        lines.append("|---|---|---|---|---|---|---|")
+        lines.append("| method | exact sets | wrong but explained | right but flagged | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
+        lines.append("|---|---|---|---|---|---|---|---|")
         for method, s in methods.items():
             g, p, r = s["gain_rel_error_pct"], s["target_position_error_mm"], s["target_orientation_error_deg"]
             fmt = lambda d, k: f"{d[k]:.3g}" if d.get("n") else "–"  # noqa: E731
             within = f"{100 * s['gains_within_2pct']:.1f} %" if s["gains_within_2pct"] is not None else "–"
             lines.append(
-                f"| {method} | {s['exact']}/{s['cases']} ({100 * s['exact_rate']:.1f} %) | {s['wrong_explained']} | {fmt(g, 'median')} / {fmt(g, 'p95')} / {fmt(g, 'max')} | {within} "
+                f"| {method} | {s['exact']}/{s['cases']} ({100 * s['exact_rate']:.1f} %) | {s['wrong_explained']} | {s.get('right_flagged', '–')} | {fmt(g, 'median')} / {fmt(g, 'p95')} / {fmt(g, 'max')} | {within} "
                 f"| {fmt(p, 'median')} / {fmt(p, 'max')} | {fmt(r, 'median')} / {fmt(r, 'max')} |"
             )
         lines.append("")

@@ -19,6 +19,11 @@ from .row_space import RowSpace
 NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
 NOISE_FLOOR_FACTOR = 2.0  # ε = this many times the noise expected in the complement of the selected rows
 NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integration drift of "noiseless" data
+# A motion is explained when what the tasks leave is at most this many times the noise and errors expected in
+# their complement (ε's factor is NOISE_FLOOR_FACTOR, a margin for the selection's stopping rule: a residual
+# between the two is motion no task of the pool is significant on, not noise). Tuned on the mocap family, seed 0
+# (0.5 mm / 0.25°, 49 motions: correct sets ≤ 1.22, the one set missing a task 1.35).
+EXPLAINED_TOLERANCE = 1.3
 
 
 @dataclass(frozen=True)
@@ -91,6 +96,18 @@ class NoiseFloor:
             return self.user_epsilon
         # estimated errors of smoothed data count as noise (:meth:`_error_factor`)
         return NOISE_FLOOR_FACTOR * complement_noise + self._error_factor() * discretisation + self.floor
+
+    def explains(self, residual: float, complement_noise: float, discretisation: float = 0.0) -> bool:
+        """Whether a residual ∫‖P q̇‖² dt is the noise and the systematic errors expected in the complement of the
+        selected rows (within :data:`EXPLAINED_TOLERANCE`) and below ε (:meth:`epsilon_of_noise`): the verdict
+        ``explained`` of a result. For exact data (no noise) this is ε itself; for smoothed data it is tighter
+        than ε: a task whose share is below ε but above the noise leaves a residual above the noise
+        (mocap, seed 1: four such motions were reported explained with a task missing)."""
+        epsilon = self.epsilon_of_noise(complement_noise, discretisation)
+        if self.user_epsilon is not None:
+            return residual <= epsilon
+        expected = complement_noise + discretisation + self.floor  # ε with its margin factors at 1
+        return residual <= min(epsilon, EXPLAINED_TOLERANCE * expected)
 
     def significant(self, reduction: float, dim: int, errors_taken: float = 0.0) -> bool:
         """Whether a task explains more motion than noise along ``dim`` directions would, plus ``errors_taken``:

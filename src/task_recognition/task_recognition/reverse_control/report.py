@@ -44,8 +44,8 @@ def report(
         _detected(pool, problem, candidates, chosen, name, order, fits[name], first_fits[name], unique[name] / total)
         for order, name in enumerate(chosen, start=1)
     ]
-    epsilon = problem.noise.epsilon_of_noise(  # noise and systematic velocity errors (.discretisation)
-        stack.complement_noise, problem.noise.errors_beyond_noise(stack.outside, stack.complement_noise))
+    discretisation = problem.noise.errors_beyond_noise(stack.outside, stack.complement_noise)
+    epsilon = problem.noise.epsilon_of_noise(stack.complement_noise, discretisation)  # noise and systematic errors
     fits_for_plot = []
     for name in selection_candidates:
         samples, cand = (motion, candidates[name]) if name in chosen else (selection.motion, selection_candidates[name])
@@ -61,7 +61,7 @@ def report(
         samples=motion.n_samples,
         duration_s=motion.duration_s,
         first_iteration_fits=fits_for_plot,
-        explained=norms[-1] <= epsilon,
+        explained=problem.noise.explains(norms[-1], stack.complement_noise, discretisation),
         regularisation=_regularisation(problem, stack),
     )
 
