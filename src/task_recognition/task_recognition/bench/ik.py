@@ -16,7 +16,7 @@ import argparse
 import json
 import time
 import warnings
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -114,6 +114,45 @@ def solve_with_pink(robot: RobotModel, ik: MocapIK, targets_per_frame: list, q_s
     return out, times, failed
 
 
+@dataclass
+class _Tally:
+    """Joint errors (per noise label), solve times and failed frames of one IK over the benchmark's frames."""
+
+    errors: dict[str, list[np.ndarray]] = field(default_factory=lambda: {"noiseless": [], "noisy": []})
+    times_s: list[float] = field(default_factory=list)
+    failed: dict[str, int] = field(default_factory=lambda: {"noiseless": 0, "noisy": 0})
+
+    def add(self, label: str, errors: np.ndarray, times_s: list[float], failed: int) -> None:
+        self.errors[label].append(errors)
+        self.times_s += times_s
+        self.failed[label] += failed
+
+    def rms_deg(self, label: str) -> float:
+        return rms_deg(np.vstack(self.errors[label])) if self.errors[label] else float("nan")
+
+    def max_deg(self, label: str) -> float:
+        return float(np.degrees(np.abs(np.vstack(self.errors[label])).max()))
+
+    def median_ms(self) -> float:
+        return float(np.median(self.times_s) * 1e3) if self.times_s else float("nan")
+
+
+def _solve_trf(robot: RobotModel, setup, options: IKOptions, chain, truth: np.ndarray, where: str) -> tuple[np.ndarray, list[float], int]:
+    """The same IK with ``scipy.optimize.least_squares`` (trf) instead of the bounded LM: errors, times, failures."""
+    trf = solve_recording(MocapIK(robot, setup.bodies, replace(options, solver="scipy_trf")), chain.calibration.calibration,
+                          chain.recording.times_s, chain.recording.poses, robot.q_reference, where)
+    return joint_errors(robot, trf.configurations, truth[trf.ok_mask]), [f.solve_time_s for f in trf.frames], 0
+
+
+def _solve_pink(robot: RobotModel, setup, options: IKOptions, chain, truth: np.ndarray) -> tuple[np.ndarray, list[float], int]:
+    """pink on the chain's calibrated frames (:func:`solve_with_pink`): errors, times, failures."""
+    ik = MocapIK(robot, setup.bodies, options)
+    targets = [chain.calibration.calibration.apply(setup.bodies, pose) for pose in chain.recording.poses]
+    q_pink, times_s, failed = solve_with_pink(robot, ik, targets, robot.q_reference)
+    good = np.all(np.isfinite(q_pink), axis=1)
+    return joint_errors(robot, q_pink[good], truth[good]), times_s, failed
+
+
 def run_bench(scenario_ids: list[str], duration_s: float, seed: int, with_pink: bool = True) -> IKBenchResult:
     """Run the benchmark on the paper scenarios ``scenario_ids`` (first ``duration_s`` seconds of each)."""
     from sot_sim.mocap_chain import mocap_chain_full
@@ -127,56 +166,37 @@ def run_bench(scenario_ids: list[str], duration_s: float, seed: int, with_pink: 
     robot = pool.robot
     setup = load_mocap_setup(config_file("mocap.yaml"), robot)
     options: IKOptions = load_ik_options(config_file("mocap_ik.yaml"))
-    errors = {"noiseless": [], "noisy": []}
-    pink_errors = {"noiseless": [], "noisy": []}
-    times, pink_times, trf_times = [], [], []
-    trf_errors = []
-    trf_options = replace(options, solver="scipy_trf")
-    failed = {"noiseless": 0, "noisy": 0}
-    pink_failed = 0
+    ours, trf, pink = _Tally(), _Tally(), _Tally()
     frames = 0
     for sid in scenario_ids:
         run = simulate_scenario(scenarios[sid], pool, scenarios, duration_s=duration_s)
         truth = run.result.configurations
+        frames += truth.shape[0]
         for label, noise in (("noiseless", MocapNoise.noiseless()), ("noisy", None)):
             chain = mocap_chain_full(run.result.times_s, truth, robot, setup, noise, seed, options, source=f"scenario {sid}")
             ok = chain.ik.ok_mask
-            failed[label] += int((~ok).sum())
-            errors[label].append(joint_errors(robot, chain.ik.configurations, truth[ok]))
+            ours.add(label, joint_errors(robot, chain.ik.configurations, truth[ok]), [f.solve_time_s for f in chain.ik.frames],
+                     int((~ok).sum()))
             if label == "noiseless":
-                frames += truth.shape[0]
-            times += [f.solve_time_s for f in chain.ik.frames]
-            if label == "noiseless":
-                trf = solve_recording(MocapIK(robot, setup.bodies, trf_options), chain.calibration.calibration,
-                                      chain.recording.times_s, chain.recording.poses, robot.q_reference, f"scenario {sid}")
-                trf_times += [f.solve_time_s for f in trf.frames]
-                trf_errors.append(joint_errors(robot, trf.configurations, truth[trf.ok_mask]))
+                trf.add(label, *_solve_trf(robot, setup, options, chain, truth, f"scenario {sid}"))
             if with_pink:
-                ik = MocapIK(robot, setup.bodies, options)
-                targets = [chain.calibration.calibration.apply(setup.bodies, pose) for pose in chain.recording.poses]
-                q_pink, t_pink, n_failed = solve_with_pink(robot, ik, targets, robot.q_reference)
-                pink_failed += n_failed
-                good = np.all(np.isfinite(q_pink), axis=1)
-                pink_errors[label].append(joint_errors(robot, q_pink[good], truth[good]))
-                pink_times += t_pink
-    cat = {k: np.vstack(v) for k, v in errors.items()}
-    pink_cat = {k: np.vstack(v) if v else np.zeros((0, 0)) for k, v in pink_errors.items()}
+                pink.add(label, *_solve_pink(robot, setup, options, chain, truth))
     return IKBenchResult(
-        median_ms_per_frame=float(np.median(times) * 1e3),
-        joint_rms_deg_noiseless=rms_deg(cat["noiseless"]),
-        joint_rms_deg_noisy=rms_deg(cat["noisy"]),
-        pink_median_ms_per_frame=float(np.median(pink_times) * 1e3) if pink_times else float("nan"),
-        pink_joint_rms_deg_noiseless=rms_deg(pink_cat["noiseless"]),
-        pink_joint_rms_deg_noisy=rms_deg(pink_cat["noisy"]),
-        max_joint_error_deg_noiseless=float(np.degrees(np.abs(cat["noiseless"]).max())),
-        failed_frames_noiseless=failed["noiseless"],
-        failed_frames_noisy=failed["noisy"],
-        pink_failed_frames=pink_failed,
+        median_ms_per_frame=ours.median_ms(),
+        joint_rms_deg_noiseless=ours.rms_deg("noiseless"),
+        joint_rms_deg_noisy=ours.rms_deg("noisy"),
+        pink_median_ms_per_frame=pink.median_ms(),
+        pink_joint_rms_deg_noiseless=pink.rms_deg("noiseless"),
+        pink_joint_rms_deg_noisy=pink.rms_deg("noisy"),
+        max_joint_error_deg_noiseless=ours.max_deg("noiseless"),
+        failed_frames_noiseless=ours.failed["noiseless"],
+        failed_frames_noisy=ours.failed["noisy"],
+        pink_failed_frames=sum(pink.failed.values()),
         frames=frames,
         scenarios=",".join(scenario_ids),
         pink_solver=PINK_SOLVER,
-        scipy_trf_median_ms_per_frame=float(np.median(trf_times) * 1e3),
-        scipy_trf_joint_rms_deg_noiseless=rms_deg(np.vstack(trf_errors)),
+        scipy_trf_median_ms_per_frame=trf.median_ms(),
+        scipy_trf_joint_rms_deg_noiseless=trf.rms_deg("noiseless"),
     )
 
 
