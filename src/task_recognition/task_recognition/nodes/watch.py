@@ -68,65 +68,82 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def watched_topics(args: argparse.Namespace) -> list[str]:
+    """The ``detected_tasks`` topics of ``--topic`` and ``--recognizer`` (default: the recognizer's)."""
+    topics = list(args.topic or []) + [f"{node.rstrip('/')}/detected_tasks" for node in (args.recognizer or [])]
+    return topics or ["/recognizer/detected_tasks"]
+
+
+class Watch:
+    """The subscriptions of ``watch`` on ``node``: results are printed as they come, beside the latest truth."""
+
+    def __init__(self, node, topics: list[str], truth_topic: str) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from std_msgs.msg import String
+
+        self.started = time.monotonic()
+        self.received = 0  # results printed
+        self.scenario = ""
+        self.truth: list[str] | None = None
+        self.pending: list[tuple[float, str, list[str]]] = []  # results held until the ground truth is known
+        node.create_subscription(String, truth_topic, self.on_truth, LATCHED_QOS)
+        for topic in topics:
+            node.create_subscription(DiagnosticArray, topic, self.on_result(topic), LATCHED_QOS)
+
+    def on_truth(self, msg) -> None:
+        scenario, names = ground_truth_names(msg.data)
+        if names:
+            self.scenario, self.truth = scenario, names
+
+    def on_result(self, topic: str):
+        def callback(msg) -> None:
+            self.pending.append((time.monotonic(), topic, diagnostics_to_names(msg)))
+            self.flush()
+        return callback
+
+    def flush(self) -> None:
+        """Print the pending results, unless the truth may still come (a latched result and the latched truth arrive
+        together at start-up, in any order: the truth gets ``TRUTH_GRACE_S`` to come first)."""
+        if self.truth is None and time.monotonic() - self.started < TRUTH_GRACE_S:
+            return
+        for arrival, topic, names in self.pending:
+            self.received += 1
+            print(format_line(arrival - self.started, topic, names, self.scenario, self.truth), flush=True)
+        self.pending.clear()
+
+
+def spin(node, watch: Watch, count: int, timeout_s: float) -> int:
+    """Until ``count`` results were printed (0: until shutdown) or ``timeout_s`` passed (0: never): the exit code."""
+    import rclpy
+
+    while rclpy.ok():
+        rclpy.spin_once(node, timeout_sec=0.1)
+        watch.flush()
+        if count and watch.received >= count:
+            return 0
+        if timeout_s and time.monotonic() - watch.started > timeout_s:
+            print(f"task-recognition watch: {watch.received} of {count or 'any'} results after {timeout_s:g} s",
+                  file=sys.stderr)
+            return 1
+    return 0
+
+
 def main(argv: list[str]) -> int:
     args = make_parser().parse_args(argv)
-    topics = list(args.topic or []) + [f"{node.rstrip('/')}/detected_tasks" for node in (args.recognizer or [])]
-    topics = topics or ["/recognizer/detected_tasks"]
     if args.count < 0 or args.timeout < 0:
         print("task-recognition watch: error: --count and --timeout must be >= 0", file=sys.stderr)
         return 2
+    topics = watched_topics(args)
 
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import ExternalShutdownException
-    from std_msgs.msg import String
 
     rclpy.init()
     node = rclpy.create_node("watch")
-    truth: dict[str, object] = {"scenario": "", "names": None}
-    received = 0
-    started = time.monotonic()
-
-    def on_truth(msg) -> None:
-        scenario, names = ground_truth_names(msg.data)
-        if names:
-            truth.update(scenario=scenario, names=names)
-
-    pending: list[tuple[float, str, list[str]]] = []  # results held until the ground truth is known
-
-    def flush() -> None:
-        nonlocal received
-        # a latched result and the latched truth arrive together at start-up, in any order: give the truth
-        # TRUTH_GRACE_S to come before printing without it
-        if truth["names"] is None and time.monotonic() - started < TRUTH_GRACE_S:
-            return
-        for arrival, topic, names in pending:
-            received += 1
-            print(format_line(arrival - started, topic, names, str(truth["scenario"]), truth["names"]),  # type: ignore[arg-type]
-                  flush=True)
-        pending.clear()
-
-    def on_result(topic: str):
-        def callback(msg) -> None:
-            pending.append((time.monotonic(), topic, diagnostics_to_names(msg)))
-            flush()
-        return callback
-
-    node.create_subscription(String, args.truth_topic, on_truth, LATCHED_QOS)
-    for topic in topics:
-        node.create_subscription(DiagnosticArray, topic, on_result(topic), LATCHED_QOS)
-    print(f"watching {', '.join(topics)} (truth: {args.truth_topic})", flush=True)
     try:
-        while rclpy.ok():
-            rclpy.spin_once(node, timeout_sec=0.1)
-            flush()
-            if args.count and received >= args.count:
-                return 0
-            if args.timeout and time.monotonic() - started > args.timeout:
-                print(f"task-recognition watch: {received} of {args.count or 'any'} results after {args.timeout:g} s",
-                      file=sys.stderr)
-                return 1
-        return 0
+        watch = Watch(node, topics, args.truth_topic)
+        print(f"watching {', '.join(topics)} (truth: {args.truth_topic})", flush=True)
+        return spin(node, watch, args.count, args.timeout)
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
