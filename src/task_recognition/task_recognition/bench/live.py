@@ -131,13 +131,102 @@ def _wait_until_ready(recognizer: NodeProcess) -> None:
         time.sleep(0.2)
 
 
+class _Listener:
+    """The benchmark's subscriptions on ``node``: the recognizer's results and reports, its stream counters and
+    refusals (``/diagnostics``)."""
+
+    def __init__(self, node) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+
+        from ..nodes.qos import LATCHED_QOS
+
+        self.results: list[Result] = []
+        self.reports: dict[int, dict] = {}  # analysis number (from 1) → its report
+        self.stream_stats: dict = {}
+        self.refusals = 0
+        deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(String, "/recognizer/report", self.on_report, LATCHED_QOS)
+        node.create_subscription(DiagnosticArray, "/recognizer/detected_tasks", self.on_detected, LATCHED_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, deep)
+
+    def on_report(self, msg) -> None:
+        doc = json.loads(msg.data)
+        self.reports[int(doc.get("analysis", 0))] = doc
+
+    def on_detected(self, msg) -> None:
+        from ..messages import stamp_to_ns
+        from ..nodes.conversions import diagnostics_to_names
+
+        self.results.append(Result(stamp_to_ns(msg.header.stamp), diagnostics_to_names(msg), time.time_ns()))
+
+    def on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if status.name.endswith(": joint_states"):
+                self.stream_stats.update({kv.key: int(kv.value) for kv in status.values})
+            elif status.name.endswith(": motion refused"):
+                self.refusals += 1
+
+    def reported_results(self) -> list[Result]:
+        """The results, each with its report (the k-th result is the k-th analysis)."""
+        for k, result in enumerate(self.results):
+            result.report = self.reports.get(k + 1, {})
+        return self.results
+
+
+def _start_stream(node, recognizer: NodeProcess, source: NodeProcess, env: dict, schedule_file: Path) -> None:
+    """Start the recognizer, then (once it is ready) the stream; return when the stream has started."""
+    import rclpy
+
+    recognizer.start(env)
+    _wait_until_ready(recognizer)
+    source.start(env)
+    while not schedule_file.is_file():  # written when the stream starts
+        rclpy.spin_once(node, timeout_sec=0.1)
+        if not (source.running() and recognizer.running()):
+            msg = f"live benchmark: a process ended before the stream started:\n{source.tail()}\n{recognizer.tail()}"
+            raise RuntimeError(msg)
+
+
+def _measure_stream(node, source: NodeProcess, pids: list[int], marks_min: tuple[float, ...], rss: dict[float, float],
+                    listener: _Listener, progress) -> float:
+    """Spin until the stream ends, reading the memory of ``pids`` at the minutes ``marks_min`` into ``rss``; the
+    recognizer's CPU share over the stream."""
+    import rclpy
+
+    started = time.monotonic()
+    cpu_start = cpu_seconds(pids)
+    marks = sorted(marks_min)
+    while source.running():
+        rclpy.spin_once(node, timeout_sec=0.05)
+        minutes = (time.monotonic() - started) / 60.0
+        while marks and minutes >= marks[0]:
+            rss[marks.pop(0)] = rss_mb(pids)
+        if progress is not None:
+            progress(minutes, len(listener.results))
+    return (cpu_seconds(pids) - cpu_start) / (time.monotonic() - started)
+
+
+def _wait_for_last_results(node, listener: _Listener, samples: int) -> None:
+    """Spin for up to ``RESULT_GRACE_S`` while the last samples and analyses are on their way: until the recognizer
+    took in all ``samples`` and no result came for 4 s."""
+    import rclpy
+
+    deadline = time.monotonic() + RESULT_GRACE_S
+    last_change, count = time.monotonic(), len(listener.results)
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+        if len(listener.results) != count:
+            last_change, count = time.monotonic(), len(listener.results)
+        if listener.stream_stats.get("messages", 0) >= samples and time.monotonic() - last_change > 4.0:
+            break
+
+
 def run_live(rate_hz: float, seconds: float, domain: int | None = None, marks_min: tuple[float, ...] = (),
              recognizer_args: tuple[str, ...] = (), progress=None) -> LiveRun:
     """Stream ``seconds`` of paper motions at ``rate_hz`` into a recognizer; measure it."""
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import String
 
     env = ros_environment(domain)
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
@@ -147,79 +236,24 @@ def run_live(rate_hz: float, seconds: float, domain: int | None = None, marks_mi
         *recognizer_args), work / "recognizer.log")
     source = NodeProcess("stream", node_command("task_recognition.bench.live_stream", args=[
         str(work), "--rate", str(rate_hz), "--seconds", str(seconds)]), work / "stream.log")
-    results: list[Result] = []
-    reports: dict[int, dict] = {}
-    stream_stats: dict = {}
-    refusals = 0
     rclpy.init()
     node = rclpy.create_node("bench_live_listener")
-    from ..nodes.qos import LATCHED_QOS
-
-    def on_report(msg: String) -> None:
-        doc = json.loads(msg.data)
-        reports[int(doc.get("analysis", 0))] = doc
-
-    def on_detected(msg: DiagnosticArray) -> None:
-        from ..messages import stamp_to_ns
-        from ..nodes.conversions import diagnostics_to_names
-
-        results.append(Result(stamp_to_ns(msg.header.stamp), diagnostics_to_names(msg), time.time_ns()))
-
-    def on_diagnostics(msg: DiagnosticArray) -> None:
-        nonlocal refusals
-        for status in msg.status:
-            if status.name.endswith(": joint_states"):
-                stream_stats.update({kv.key: int(kv.value) for kv in status.values})
-            elif status.name.endswith(": motion refused"):
-                refusals += 1
-
-    deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(String, "/recognizer/report", on_report, LATCHED_QOS)
-    node.create_subscription(DiagnosticArray, "/recognizer/detected_tasks", on_detected, LATCHED_QOS)
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, deep)
+    listener = _Listener(node)
     rss: dict[float, float] = {}
     try:
-        recognizer.start(env)
-        _wait_until_ready(recognizer)
-        source.start(env)
-        schedule_file = work / "schedule.json"
-        while not schedule_file.is_file():  # written when the stream starts
-            rclpy.spin_once(node, timeout_sec=0.1)
-            if not (source.running() and recognizer.running()):
-                msg = f"live benchmark: a process ended before the stream started:\n{source.tail()}\n{recognizer.tail()}"
-                raise RuntimeError(msg)
-        started = time.monotonic()
+        _start_stream(node, recognizer, source, env, work / "schedule.json")
         pids = process_tree(recognizer.pid)
-        cpu_start = cpu_seconds(pids)
-        marks = sorted(marks_min)
-        while source.running():
-            rclpy.spin_once(node, timeout_sec=0.05)
-            minutes = (time.monotonic() - started) / 60.0
-            while marks and minutes >= marks[0]:
-                rss[marks.pop(0)] = rss_mb(pids)
-            if progress is not None:
-                progress(minutes, len(results))
-        wall = time.monotonic() - started
-        cpu = cpu_seconds(pids) - cpu_start
-        schedule = json.loads(schedule_file.read_text())
-        deadline = time.monotonic() + RESULT_GRACE_S
-        last_change, count = time.monotonic(), len(results)
-        while time.monotonic() < deadline:  # the last samples and analyses are still on their way
-            rclpy.spin_once(node, timeout_sec=0.1)
-            if len(results) != count:
-                last_change, count = time.monotonic(), len(results)
-            if stream_stats.get("messages", 0) >= schedule["samples"] and time.monotonic() - last_change > 4.0:
-                break
-        for mark in marks:  # the stream was shorter than the mark: the last value
-            rss[mark] = rss_mb(pids)
+        cpu_share = _measure_stream(node, source, pids, marks_min, rss, listener, progress)
+        schedule = json.loads((work / "schedule.json").read_text())
+        _wait_for_last_results(node, listener, schedule["samples"])
+        for mark in marks_min:  # the stream was shorter than the mark: the last value
+            rss.setdefault(mark, rss_mb(pids))
         published = np.load(work / "published.npz")
     finally:
         source.stop()
         recognizer.stop()
         node.destroy_node()
         rclpy.try_shutdown()
-    for k, result in enumerate(results):
-        result.report = reports.get(k + 1, {})
-    return LiveRun(rate_hz, seconds, int(published["stamps"].size), stream_stats, results, schedule["motions"],
-                   published["stamps"], published["published"], cpu / wall, rss, refusals,
+    return LiveRun(rate_hz, seconds, int(published["stamps"].size), listener.stream_stats, listener.reported_results(),
+                   schedule["motions"], published["stamps"], published["published"], cpu_share, rss, listener.refusals,
                    "auto_analyze:=false" in recognizer_args)
