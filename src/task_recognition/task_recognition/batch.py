@@ -82,6 +82,17 @@ def find_bags(paths: list[Path]) -> list[Path]:
     return found
 
 
+def bag_bytes(bag: str) -> int:
+    """Size of a bag on disk (all the files of a rosbag2 directory): the batch's estimate of its analysis time."""
+    path = Path(bag)
+    try:
+        if path.is_dir():
+            return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+        return path.stat().st_size
+    except OSError:  # gone or unreadable: its analysis will say so, quickly
+        return 0
+
+
 def _one_line(err: BaseException) -> str:
     text = str(err).strip().splitlines()
     return text[0] if text else type(err).__name__
@@ -206,7 +217,7 @@ def main(argv: list[str]) -> int:
         writer = csv.DictWriter(stream, COLUMNS)
         on_error = lambda bag, err: [error_row(bag, f"analysis failed: {type(err).__name__}: {_one_line(err)}")]  # noqa: E731
         for rows in run_all(analyse, todo, settings, jobs=args.jobs or default_jobs(), scheduler=args.scheduler,
-                            desc="batch", unit="bag", on_error=on_error, preload=WORKER_MODULES):
+                            desc="batch", unit="bag", on_error=on_error, preload=WORKER_MODULES, cost=bag_bytes):
             for row in rows:
                 writer.writerow(to_csv(row))
                 if args.json:

@@ -131,6 +131,7 @@ def run_all(
     unit: str = "motion",
     on_error: Callable[[Any, BaseException], Any] | None = None,
     preload: Sequence[str] = (),
+    cost: Callable[[Any], float] | None = None,
 ) -> Iterator[Any]:
     """``function(item, *args)`` for every item, yielded in the order of ``items`` as soon as possible.
 
@@ -138,6 +139,9 @@ def run_all(
     exception it raises (or the loss of its worker) is passed to ``on_error(item, exception)``, whose return
     value takes the result's place; without ``on_error`` it propagates. The local cluster's workers start with
     ``function``'s module and the modules ``preload`` imported (what ``function`` imports when it first runs).
+    ``cost(item)``, an estimate of an item's run time, orders the work on a cluster: the costliest items run
+    first, so that the run ends on short ones and the workers finish together (the results still come in the
+    order of ``items``).
     """
     if jobs < 1:
         msg = f"--jobs must be >= 1, got {jobs}"
@@ -147,37 +151,51 @@ def run_all(
     with progress_bar(len(items), desc, unit) as bar:
         if jobs == 1 and not scheduler:
             for item in items:
-                try:
-                    result = function(item, *args)
-                except Exception as err:
-                    if on_error is None:
-                        raise
-                    result = on_error(item, err)
+                result = _result_or_error(lambda item=item: function(item, *args), item, on_error)
                 bar.update(1)
                 yield result
             return
         modules = [name for name in (function.__module__, *preload) if name != "__main__"]
         with dask_client(min(jobs, len(items)), scheduler, modules) as client:
-            # imported here: before, this process's Dask import (~0.6 s) delayed the forkserver's start
-            from dask.distributed import as_completed
+            order = sorted(range(len(items)), key=lambda k: -cost(items[k])) if cost else range(len(items))
+            yield from _in_input_order(_completed(client, function, items, args, order, on_error, bar))
 
-            futures = client.map(function, items, *[[a] * len(items) for a in args], pure=False)
-            index = {future.key: k for k, future in enumerate(futures)}
-            done: dict[int, Any] = {}
-            next_out = 0
-            try:
-                for future in as_completed(futures):
-                    k = index[future.key]
-                    try:
-                        done[k] = future.result()
-                    except Exception as err:  # the function's own exception, or KilledWorker
-                        if on_error is None:
-                            raise
-                        done[k] = on_error(items[k], err)
-                    future.release()
-                    bar.update(1)
-                    while next_out in done:
-                        yield done.pop(next_out)
-                        next_out += 1
-            finally:
-                client.cancel([f for f in futures if not f.done()])
+
+def _result_or_error(result: Callable[[], Any], item: Any, on_error: Callable[[Any, BaseException], Any] | None) -> Any:
+    """``result()``, or what ``on_error`` makes of its exception (without ``on_error``: raised)."""
+    try:
+        return result()
+    except Exception as err:  # the function's own exception, or (on a cluster) KilledWorker
+        if on_error is None:
+            raise
+        return on_error(item, err)
+
+
+def _completed(client: Any, function: Callable[..., Any], items: Sequence[Any], args: tuple, order: Sequence[int],
+               on_error: Callable[[Any, BaseException], Any] | None, bar: Any) -> Iterator[tuple[int, Any]]:
+    """``(k, result of items[k])`` as the cluster completes them; submitted in ``order`` (the first runs first)."""
+    # imported here: before, this process's Dask import (~0.6 s) delayed the forkserver's start
+    from dask.distributed import as_completed
+
+    futures = {client.submit(function, items[k], *args, pure=False, priority=len(order) - rank): k
+               for rank, k in enumerate(order)}
+    try:
+        for future in as_completed(futures):
+            k = futures[future]
+            result = _result_or_error(future.result, items[k], on_error)
+            future.release()
+            bar.update(1)
+            yield k, result
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+
+
+def _in_input_order(completed: Iterator[tuple[int, Any]]) -> Iterator[Any]:
+    """The results of ``(k, result)`` pairs that come in any order, yielded in the order of ``k`` (0, 1, …)."""
+    waiting: dict[int, Any] = {}
+    next_out = 0
+    for k, result in completed:
+        waiting[k] = result
+        while next_out in waiting:
+            yield waiting.pop(next_out)
+            next_out += 1
