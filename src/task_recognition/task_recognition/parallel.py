@@ -74,6 +74,12 @@ def local_worker_config() -> dict[str, Any]:
       raising its mmap threshold, so every array above 128 KiB (a trajectory, a Jacobian stack) is a fresh
       mmap and page faults — twice the page faults of the same analyses in one process (measured: 918 k vs
       481 k for 40 bags, +1.3 s of system time). The tasks here are short and leave nothing behind.
+    * Housekeeping of the scheduler, the nannies and the workers at a slower pace (``LOCAL_HOUSEKEEPING``): each
+      Dask server checks its event loop every 20 ms, each worker reads its memory every 100 ms (and each nanny its
+      worker's), and every server samples the system every 500 ms, each wake-up taking the GIL from the task's
+      thread. At Dask's pace this process used 3.4 CPU-s and each worker 1.35 CPU-s besides its tasks per 100 s
+      of a 40-bag batch (load 15); at this pace 1.1 and 0.42. Nothing here reads these samples: no dashboard,
+      no memory limit near (a task needs ~0.3 GB).
     An existing cluster (``--scheduler``) keeps its own settings.
     """
     import dask
@@ -82,7 +88,12 @@ def local_worker_config() -> dict[str, Any]:
     environ = {key: value for key, value in dask.config.get("distributed.nanny.pre-spawn-environ").items()
                if key != "MALLOC_TRIM_THRESHOLD_"}
     return {"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ,
-            "distributed.worker.multiprocessing-method": "forkserver"}
+            "distributed.worker.multiprocessing-method": "forkserver", **LOCAL_HOUSEKEEPING}
+
+
+# The local cluster's housekeeping intervals (Dask's defaults: 20 ms, 100 ms, 500 ms), see local_worker_config
+LOCAL_HOUSEKEEPING = {"distributed.admin.tick.interval": "1s", "distributed.worker.memory.monitor-interval": "1s",
+                      "distributed.admin.system-monitor.interval": "2s"}
 
 
 @contextmanager
