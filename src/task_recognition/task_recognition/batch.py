@@ -31,7 +31,9 @@ from .progress import set_quiet
 from .results import Method, RecognitionResult
 
 BAG_SUFFIXES = (".mcap", ".db3", ".bag")
-WORKER_MODULES = ("task_recognition.analyze", "rosbags.highlevel", "rosbags.typesys")  # what analyse() imports
+# what analyse() imports, the ROS 2 Jazzy type store included (its first use imports the store modules of every
+# distribution before it: 0.1 CPU-s that each worker paid on its first bag)
+WORKER_MODULES = ("task_recognition.analyze", "rosbags.highlevel", "rosbags.typesys", "rosbags.typesys.stores.ros2_jazzy")
 COLUMNS = ("bag", "motion", "start_s", "end_s", "status", "tasks", "gains", "explained", "unexplained_share",
            "warnings", "error")
 
