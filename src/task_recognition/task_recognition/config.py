@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -88,11 +90,24 @@ def as_vector(value: Any, size: int, where: str) -> np.ndarray:
 REPO_CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"  # the source tree's config/ (editable install)
 
 
+def share_directories() -> list[Path]:
+    """Directories that may hold ``share/<package>`` trees, in search order."""
+    dirs: list[Path] = []
+    for entry in sys.path:
+        candidate = Path(entry) / "cmeel.prefix" / "share"
+        if candidate.is_dir():
+            dirs.append(candidate)
+    for prefix in [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]:
+        if prefix:
+            candidate = Path(prefix) / "share"
+            if candidate.is_dir():
+                dirs.append(candidate)
+    return dirs
+
+
 def config_file(name: str, package: str = "task_recognition") -> Path:
     """``share/<package>/config/<name>`` of an install (colcon or pip, found through ``AMENT_PREFIX_PATH`` and
     the interpreter's prefix), else the source tree's ``config/<name>``."""
-    from .robot import share_directories
-
     for share in share_directories():
         candidate = share / package / "config" / name
         if candidate.is_file():

@@ -16,31 +16,14 @@ relative to the YAML file. Any URDF that pinocchio loads works with only a confi
 
 from __future__ import annotations
 
-import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from .config import load_yaml, require
+from .config import load_yaml, require, share_directories
 from .errors import ConfigError, ModelError
-
-
-def share_directories() -> list[Path]:
-    """Directories that may hold ``share/<package>`` trees, in search order."""
-    dirs: list[Path] = []
-    for entry in sys.path:
-        candidate = Path(entry) / "cmeel.prefix" / "share"
-        if candidate.is_dir():
-            dirs.append(candidate)
-    for prefix in [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]:
-        if prefix:
-            candidate = Path(prefix) / "share"
-            if candidate.is_dir():
-                dirs.append(candidate)
-    return dirs
 
 
 def resolve_path(spec: str, base_dir: Path) -> Path:

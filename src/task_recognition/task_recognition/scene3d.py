@@ -23,7 +23,8 @@ import pinocchio as pin
 
 from .errors import ModelError
 from .markers import Marker, MarkerKind
-from .robot import RobotModel, share_directories
+from .config import share_directories
+from .robot import RobotModel
 
 MAX_FPS = 50.0  # animation frames per second (at most; fewer when the recording is sampled slower)
 MESH_KEEP_RATIO = 0.1  # share of each mesh's triangles kept
