@@ -31,7 +31,8 @@ RESULT_GRACE_S = 15.0  # after the stream ends, results may still come for this 
 READY_TIMEOUT_S = 180.0  # the recognizer's start (imports, pool, analysis process) on a loaded machine
 
 
-def _stat(pid: int) -> list[str]:
+def proc_stat(pid: int) -> list[str]:
+    """The fields of ``/proc/PID/stat`` after the command name (state, parent id, ..., utime at [11], stime at [12])."""
     return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
 
 
@@ -41,7 +42,7 @@ def process_tree(pid: int) -> list[int]:
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
-                parents[int(entry.name)] = int(_stat(int(entry.name))[1])
+                parents[int(entry.name)] = int(proc_stat(int(entry.name))[1])
             except (OSError, IndexError, ValueError):
                 continue
     tree, frontier = [pid], [pid]
@@ -57,7 +58,7 @@ def cpu_seconds(pids: list[int]) -> float:
     total = 0.0
     for pid in pids:
         try:
-            fields = _stat(pid)
+            fields = proc_stat(pid)
             total += (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
         except (OSError, IndexError, ValueError):
             continue
