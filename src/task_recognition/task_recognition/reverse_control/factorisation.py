@@ -176,16 +176,23 @@ class RowFactorisation:
 @dataclass
 class _Removals:
     """B = G⁻¹ J C (T, m, c) and H = G⁻¹ (T, m, m); iterating gives, for each block after the first,
-    (B_c, H_cc⁻¹ B_c): the coefficients its removal loses."""
+    (B_c, H_cc⁻¹ B_c): the coefficients its removal loses. The blocks of one size are solved in one batched
+    call (the same LAPACK solve of each matrix as one call per block: the same values)."""
 
     beta: np.ndarray
     inverse: np.ndarray
     sizes: list[int]
 
     def __iter__(self):
-        start = self.sizes[0]
-        for size in self.sizes[1:]:
-            sl = slice(start, start + size)
-            b = self.beta[:, sl]
-            yield b, np.linalg.solve(self.inverse[:, sl, sl], b)
-            start += size
+        starts = np.cumsum(self.sizes)[:-1].tolist()  # of the blocks after the first
+        by_size: dict[int, list[int]] = {}
+        for start, size in zip(starts, self.sizes[1:]):
+            by_size.setdefault(size, []).append(start)
+        solved = {}
+        for size, group in by_size.items():
+            blocks = [slice(start, start + size) for start in group]
+            h = np.stack([self.inverse[:, sl, sl] for sl in blocks])  # (n, T, k, k)
+            b = np.stack([self.beta[:, sl] for sl in blocks])  # (n, T, k, c)
+            solved.update(zip(group, zip(b, np.linalg.solve(h, b))))
+        for start in starts:
+            yield solved[start]
