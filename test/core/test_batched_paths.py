@@ -1,14 +1,21 @@
 """The batched computations behind the analysis's speed give the values of the one-at-a-time ones they replace:
 the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit),
 row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), and each
-"set without one block" read from the set's one factorisation (to round-off)."""
+"set without one block" read from the set's one factorisation (to round-off), whose triangular inverse is
+built by halves (to round-off)."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from task_recognition.reverse_control.factorisation import RowFactorisation, fit_columns, residuals_without_each
+from task_recognition.reverse_control.factorisation import (
+    TRIANGULAR_LEAF,
+    RowFactorisation,
+    fit_columns,
+    lower_triangular_inverse,
+    residuals_without_each,
+)
 from task_recognition.reverse_control.gaze_point import least_squares_lm
 from task_recognition.reverse_control.row_space import RowSpace
 
@@ -65,3 +72,18 @@ def test_residual_and_error_fields_without_each_block_equal_those_of_row_spaces_
         expected = np.sum(weights * (np.sum(errors**2, axis=2) - np.sum(inside**2, axis=2)), axis=1)
         np.testing.assert_allclose(values[i - 1], space.residual_norm(), rtol=1e-9)
         np.testing.assert_allclose(outside[i - 1], expected, rtol=1e-9)
+
+
+def test_triangular_inverse_by_halves_is_the_inverse_and_lower_triangular() -> None:
+    """For sizes below, at and well above the leaf (several levels of halves, odd splits): L⁻¹ L = I to round-off,
+    exact zeros above the diagonal, and the LU inverse's values to round-off (Cholesky factors of unit-row Gram
+    matrices, as the factorisation makes them)."""
+    rng = np.random.default_rng(RNG_SEED)
+    for m in (5, TRIANGULAR_LEAF, TRIANGULAR_LEAF + 1, 33, 61):
+        rows = rng.normal(size=(7, m, m + 8))
+        rows /= np.linalg.norm(rows, axis=2, keepdims=True)
+        lower = np.linalg.cholesky(rows @ np.swapaxes(rows, 1, 2))
+        inverse = lower_triangular_inverse(lower)
+        assert np.all(np.triu(inverse, 1) == 0.0)
+        np.testing.assert_allclose(inverse @ lower, np.broadcast_to(np.eye(m), lower.shape), atol=1e-12)
+        np.testing.assert_allclose(inverse, np.linalg.inv(lower), rtol=0, atol=1e-12 * np.abs(inverse).max())

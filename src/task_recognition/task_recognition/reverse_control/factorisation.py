@@ -36,6 +36,25 @@ def _cholesky(gram: np.ndarray) -> np.ndarray:
     return chol
 
 
+TRIANGULAR_LEAF = 12  # lower_triangular_inverse inverts blocks up to this size by LU (np.linalg.inv)
+
+
+def lower_triangular_inverse(lower: np.ndarray) -> np.ndarray:
+    """L⁻¹ of lower-triangular matrices L (T, m, m), by halves: [[A, 0], [B, C]]⁻¹ = [[A⁻¹, 0], [−C⁻¹ B A⁻¹, C⁻¹]],
+    down to blocks of :data:`TRIANGULAR_LEAF` (≈ m³/3 flops instead of the ≈ 8m³/3 of an LU inverse of the
+    whole: batched LAPACK has no triangular inverse). Exactly lower-triangular, equal to the LU inverse to
+    round-off."""
+    m = lower.shape[1]
+    if m <= TRIANGULAR_LEAF:
+        return np.tril(np.linalg.inv(lower))
+    h = m // 2
+    top, bottom = lower_triangular_inverse(lower[:, :h, :h]), lower_triangular_inverse(lower[:, h:, h:])
+    out = np.zeros_like(lower)
+    out[:, :h, :h], out[:, h:, h:] = top, bottom
+    out[:, h:, :h] = -(bottom @ (lower[:, h:, :h] @ top))
+    return out
+
+
 def _columns(velocities: np.ndarray, regressors: np.ndarray | None) -> np.ndarray:
     """[q̇, D] (T, nv, 1+m)."""
     extra = np.zeros(velocities.shape + (0,)) if regressors is None else regressors
@@ -165,7 +184,7 @@ class RowFactorisation:
     def of(cls, blocks: list[np.ndarray]) -> "RowFactorisation":
         """Factorise ``blocks``; ``LinAlgError`` if their rows are dependent somewhere (:func:`_cholesky`)."""
         jac, gram = unit_row_gram(blocks)
-        chol_inverse = np.linalg.inv(_cholesky(gram))
+        chol_inverse = lower_triangular_inverse(_cholesky(gram))
         return cls(jac, gram, chol_inverse, np.swapaxes(chol_inverse, 1, 2) @ chol_inverse, [b.shape[1] for b in blocks])
 
     def removals(self, projected: np.ndarray) -> "_Removals":
