@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import OptimizeResult, least_squares, minimize_scalar
+from scipy.optimize import OptimizeResult, leastsq, minimize_scalar
 
 from ..motion import Motion
 from ..tasks.gaze_task import MIN_DEPTH
@@ -97,12 +97,24 @@ def _on_straight_image_path(kin: PoolKinematics, name: str, motion: Motion, poin
     return pos_end + depth * axis if cost < before else point
 
 
-def least_squares_lm(residuals: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, **options) -> OptimizeResult:
+LM_GTOL = 1e-8  # scipy least_squares' default gtol, which least_squares_lm keeps
+
+
+def least_squares_lm(
+    residuals: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, xtol: float = 1e-8, ftol: float = 1e-8,
+    max_nfev: int | None = None,
+) -> OptimizeResult:
     """``scipy.optimize.least_squares(method="lm")`` of ``residuals`` (points (B, n) -> residuals (B, m), each
     row as if computed alone) from ``x0`` (n,), with the Jacobian by forward differences evaluated in one call
     of ``residuals`` for the n shifted points. Same steps and values as scipy's ``"2-point"`` Jacobian
     (``approx_derivative``: h = √eps · sign(x) · max(1, |x|), the difference divided by (x + h) − x), so the
-    same solution, without calling ``residuals`` once per column."""
+    same solution, without calling ``residuals`` once per column.
+
+    MINPACK's ``lmder`` is called through ``scipy.optimize.leastsq`` with least_squares' settings (its gtol,
+    factor 100, MINPACK's own scaling): the same iterates as ``least_squares``, without its wrappers (they
+    evaluate the residuals and the Jacobian once more at the start and the Jacobian at the end, and check every
+    call). The result has ``x``, ``cost`` = ½‖f‖², ``fun``, ``nfev``, ``njev`` and ``status`` (MINPACK's
+    ``info``); like ``least_squares``, ``ValueError`` if the residuals at ``x0`` are not finite."""
     rel_step = np.finfo(float).eps ** 0.5
 
     def jacobian(x: np.ndarray) -> np.ndarray:
@@ -113,7 +125,15 @@ def least_squares_lm(residuals: Callable[[np.ndarray], np.ndarray], x0: np.ndarr
         values = residuals(shifted)
         return ((values[1:] - values[0]) / ((x + h) - x)[:, None]).T
 
-    return least_squares(lambda x: residuals(x[None, :])[0], x0, jac=jacobian, method="lm", **options)
+    x0 = np.asarray(x0, dtype=float)
+    if not np.all(np.isfinite(residuals(x0[None, :]))):
+        msg = "Residuals are not finite in the initial point."
+        raise ValueError(msg)
+    x, _, info, _, status = leastsq(lambda x: residuals(x[None, :])[0], x0.copy(), Dfun=jacobian, full_output=True,
+                                    ftol=ftol, xtol=xtol, gtol=LM_GTOL, maxfev=100 * x0.size if max_nfev is None else max_nfev,
+                                    factor=100.0)
+    f = info["fvec"]
+    return OptimizeResult(x=x, cost=0.5 * np.dot(f, f), fun=f, nfev=info["nfev"], njev=info["njev"], status=status)
 
 
 def refine_gaze_point(
