@@ -128,6 +128,18 @@ def test_screw_reports_the_grab_it_subsumes(runs, module_pool):
     assert screw.subsumes == ["right_grab"]
 
 
+def test_fits_of_the_tasks_not_chosen_are_made_only_when_asked_for(runs, module_pool):
+    """The plot-only fits of the tasks not chosen (``candidate_fits``) add every pool task's fit in pool order and
+    change nothing else in the result; by default only the chosen tasks' fits are kept."""
+    trajectory = trajectory_of(runs["3b"], module_pool)
+    default = recognize(trajectory, module_pool)
+    asked = recognize(trajectory, module_pool, RecognitionOptions(candidate_fits=True))
+    assert [f.name for f in asked.first_iteration_fits] == module_pool.names
+    assert [f.name for f in default.first_iteration_fits] == [n for n in module_pool.names if n in default.names]
+    assert all(f.selected == (f.name in asked.names) for f in asked.first_iteration_fits)
+    assert default.to_dict() == asked.to_dict()
+
+
 def test_paper_method_runs_alg1_and_stops_at_the_threshold(runs, module_pool):
     """Alg. 1 selects by normalised residue until ∫‖Pq̇‖² ≤ ε; its residual norms decrease."""
     result = recognize(trajectory_of(runs["2a"], module_pool), module_pool, RecognitionOptions(method=Method.PAPER))

@@ -118,7 +118,8 @@ def main(argv: list[str]) -> int:
         msg = f"--skip-ms must be >= 0, got {args.skip_ms}"
         raise ConfigError(msg)
     pool = load_pool(args.pool if args.pool is not None else config_file("task_pool.yaml"))
-    options = RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms)
+    options = RecognitionOptions(Method(args.method), args.epsilon, args.skip_ms,
+                                 candidate_fits=args.plot is not None or args.html is not None)  # for the figures
     analysis = analyze_recording(args.bag, pool, options, topic=args.topic, base_topic=args.base_topic,
                                  salvage=args.salvage)
     result, trajectory = analysis.result, analysis.trajectory

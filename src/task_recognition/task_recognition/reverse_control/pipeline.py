@@ -41,12 +41,15 @@ class RecognitionOptions:
         method: ``robust`` (default) or ``paper``.
         epsilon: termination threshold on ∫‖P q̇‖² dt; None estimates it from the data's noise floor.
         skip_ms: ignore the first milliseconds of the motion (the paper skips 100 ms on the real robot).
+        candidate_fits: also fit the pool tasks that were not chosen, for the Fig. 7/9 plots
+            (``first_iteration_fits``; the chosen tasks' fits are always there): plots only, so off by default.
     """
 
     method: Method = Method.ROBUST
     epsilon: float | None = None
     skip_ms: float = 0.0
     switches: bool = True  # look for stack switches (sequences of stacks) and report one segment per stack
+    candidate_fits: bool = False
 
 
 def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
@@ -141,7 +144,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         if indices:
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
     full = SelectionProblem(motion, kin, options.epsilon, reg, errors, shares_rows_with=local)
-    result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates)
+    result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates if options.candidate_fits else None)
     result.warnings[:0] = warnings
     return result
 

@@ -24,14 +24,15 @@ def report(
     candidates: Candidates,
     chosen: list[str],
     selection: SelectionProblem,
-    selection_candidates: Candidates,
+    selection_candidates: Candidates | None = None,
 ) -> RecognitionResult:
     """The :class:`RecognitionResult` of the tasks ``chosen`` (in selection order), on the samples of ``problem``.
 
     Gains and targets come from each task's fit (eq. 8) on its own task-space motion (``robust``) or on its
     coupling-compensated motion (``paper``, eq. 9); residuals after each prefix of ``chosen`` from eq. (4).
     ``candidates`` holds (at least) the chosen tasks on those samples. The first-iteration fits of the tasks not
-    chosen (for plots) are made on the samples the selection saw (``selection``, ``selection_candidates``).
+    chosen (for plots) are made on the samples the selection saw (``selection``, ``selection_candidates``), only
+    when ``selection_candidates`` is given (else those of the chosen tasks alone), in pool order.
     """
     motion = problem.motion
     first_fits = {name: _own_fit(motion, candidates[name]) for name in chosen}
@@ -47,7 +48,7 @@ def report(
     discretisation = problem.noise.errors_beyond_noise(stack.outside, stack.complement_noise)
     epsilon = problem.noise.epsilon_of_noise(stack.complement_noise, discretisation)  # noise and systematic errors
     fits_for_plot = []
-    for name in selection_candidates:
+    for name in [n for n in candidates if n in chosen] if selection_candidates is None else selection_candidates:
         samples, cand = (motion, candidates[name]) if name in chosen else (selection.motion, selection_candidates[name])
         fit = first_fits[name] if name in chosen else _own_fit(samples, cand)
         fits_for_plot.append(CandidateFit(name, samples.times_s, cand.edot, fit.fitted, fit.score, name in chosen))
