@@ -128,6 +128,20 @@ def test_screw_reports_the_grab_it_subsumes(runs, module_pool):
     assert screw.subsumes == ["right_grab"]
 
 
+def test_kinematics_reusing_the_coarse_samples_equal_those_computed_whole_bit_for_bit(runs, module_pool):
+    """The full pass takes the samples of the selection's coarse pass (every step-th) from it: every Jacobian,
+    camera placement and the support's are those of the pass over every sample, bit for bit (gaze task included)."""
+    motion = prepare_motion(trajectory_of(runs["3b"], module_pool), module_pool.robot, module_pool.support.frame_id)
+    names, step = ["gaze", "right_screw", "com", "two_feet"], 8
+    whole = pool_kinematics(motion, module_pool, names)
+    reusing = pool_kinematics(motion, module_pool, names, known=(pool_kinematics(motion.every(step), module_pool), step))
+    assert np.array_equal(whole.support, reusing.support)
+    for field in ("jacobians", "camera_rotations", "camera_positions", "camera_jacobians"):
+        mine, theirs = getattr(reusing, field), getattr(whole, field)
+        assert mine.keys() == theirs.keys() and all(np.array_equal(mine[n], theirs[n]) for n in theirs)
+    assert "gaze" in reusing.camera_jacobians
+
+
 def test_fits_of_the_tasks_not_chosen_are_made_only_when_asked_for(runs, module_pool):
     """The plot-only fits of the tasks not chosen (``candidate_fits``) add every pool task's fit in pool order and
     change nothing else in the result; by default only the chosen tasks' fits are kept."""

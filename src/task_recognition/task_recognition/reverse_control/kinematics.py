@@ -61,11 +61,17 @@ class PoolKinematics:
         return image_jacobian(p_c, self.camera_jacobians[name])
 
 
-def pool_kinematics(motion: Motion, pool: TaskPool, names: list[str] | None = None, data: pin.Data | None = None) -> PoolKinematics:
+def pool_kinematics(
+    motion: Motion, pool: TaskPool, names: list[str] | None = None, data: pin.Data | None = None,
+    known: tuple[PoolKinematics, int] | None = None,
+) -> PoolKinematics:
     """Jacobians of the support and of the pool tasks ``names`` (default: all, in pool order) at every sample of
     ``motion``: one pinocchio pass per sample for all tasks (:func:`frame_samples`), then each task's Jacobian
     for all samples at once (:func:`stacked_jacobian`). ``data``: pinocchio work space of ``pool.robot``'s model
-    to reuse (``createData`` costs as much as ~35 samples of the whole pool's pass), overwritten."""
+    to reuse (``createData`` costs as much as ~35 samples of the whole pool's pass), overwritten. ``known``: the
+    (unmasked) kinematics of ``motion.every(step)`` for at least these tasks, and ``step``: those samples are
+    taken from it instead of being computed again (the same values: the same pinocchio calls on the same
+    configurations, each sample's Jacobian computed alone)."""
     robot = pool.robot
     data = robot.model.createData() if data is None else data
     mask = robot.controlled_mask
@@ -79,14 +85,36 @@ def pool_kinematics(motion: Motion, pool: TaskPool, names: list[str] | None = No
             task.hold(conf0)
             initial[name] = task.get_target()
     support.hold(conf0)
-    samples = frame_samples(robot, motion.configurations, [support, *tasks.values()], data)
+    count = motion.configurations.shape[0]
+    computed = np.ones(count, dtype=bool) if known is None else np.arange(count) % known[1] != 0
+    samples = frame_samples(robot, motion.configurations[computed], [support, *tasks.values()], data)
     jac = {name: stacked_jacobian(task, samples) * mask for name, task in tasks.items() if not isinstance(task, GazeTask)}
     gaze = [name for name, task in tasks.items() if isinstance(task, GazeTask)]
     frame = {name: tasks[name].frame_id for name in gaze}
     rot = {name: samples.rotations[frame[name]] for name in gaze}
     pos = {name: samples.translations[frame[name]] for name in gaze}
     cam = {name: samples.jacobians[frame[name]] * mask for name in gaze}
-    return PoolKinematics(tasks, initial, jac, rot, pos, cam, stacked_jacobian(support, samples) * mask)
+    kin = PoolKinematics(tasks, initial, jac, rot, pos, cam, stacked_jacobian(support, samples) * mask)
+    return kin if known is None else _interleaved(kin, known[0], computed)
+
+
+def _interleaved(computed: PoolKinematics, known: PoolKinematics, at: np.ndarray) -> PoolKinematics:
+    """The kinematics of every sample: those of ``computed`` where ``at`` (T,) holds, those of ``known`` (the same
+    tasks, at least) elsewhere, in sample order."""
+
+    def merged(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        out = np.empty((at.size,) + a.shape[1:])
+        out[at], out[~at] = a, b
+        return out
+
+    def each(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {name: merged(arr, b[name]) for name, arr in a.items()}
+
+    return PoolKinematics(
+        computed.tasks, computed.initial_values, each(computed.jacobians, known.jacobians),
+        each(computed.camera_rotations, known.camera_rotations), each(computed.camera_positions, known.camera_positions),
+        each(computed.camera_jacobians, known.camera_jacobians), merged(computed.support, known.support),
+    )
 
 
 @dataclass

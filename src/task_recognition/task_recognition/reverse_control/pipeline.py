@@ -123,7 +123,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
     coarse_motion = motion.every(step)
     data = pool.robot.model.createData()  # one pinocchio work space for both passes
-    coarse_kin = pool_kinematics(coarse_motion, pool, data=data)
+    coarse_kin = computed = pool_kinematics(coarse_motion, pool, data=data)
     if mask is not None:
         coarse_kin = masked_kinematics(coarse_kin, mask[::step])
     coarse = SelectionProblem(
@@ -133,7 +133,8 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     chosen, coarse_candidates, separation = select(method, coarse, pool)
     if separation is not None:
         warnings.append(separation_warning(separation))
-    kin = pool_kinematics(motion, pool, chosen, data)  # the support and the selected tasks only, on every sample
+    # the support and the selected tasks only, on every sample (those of the coarse pass are not computed again)
+    kin = pool_kinematics(motion, pool, chosen, data, (computed, step) if step > 1 else None)
     if mask is not None:
         kin = masked_kinematics(kin, mask)
     candidates = build_candidates(kin, motion, {n: p for n, p in coarse_candidates.gaze_points.items() if n in chosen})
