@@ -18,6 +18,7 @@
     max_buffer_samples: 20000      # 100 s at 200 Hz
     min_motion_samples: 20         # shorter motions are refused (one line + /diagnostics WARN)
     max_analysis_rate_hz: 0.0      # [Hz] faster motions analysed on every k-th sample (0: all; see --help)
+    analysis_processes: 2          # analyses that may run at once (an unexplained motion takes seconds: it no longer holds back the next)
     max_pending_analyses: 4        # motions waiting for the analysis process; beyond: refused with a WARN
     auto_analyze: true
     use_base_pose: true            # match base_pose to joint_states by stamp (else: from the support foot)

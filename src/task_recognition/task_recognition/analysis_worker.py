@@ -1,17 +1,23 @@
-"""Reverse control in a process of its own, for the recognizer node: an analysis (hundreds of ms of Python and
+"""Reverse control in processes of their own, for the recognizer node: an analysis (hundreds of ms of Python and
 pinocchio) then never holds the interpreter lock that the node's 1 kHz intake needs (a thread would: the stream
 would back up in the middleware and lose samples).
 
-The worker loads the pool once (:func:`load`, the process pool's initializer) and analyses trajectories sent to
-it (:func:`analyze`); it ignores Ctrl-C, which the node handles (it shuts the worker down). No ROS here.
+Each worker loads the pool once (:func:`load`, the process pool's initializer) and analyses trajectories sent to
+it (:func:`analyze`); it ignores Ctrl-C, which the node handles (it shuts the workers down).
+:class:`AnalysisProcesses` runs several workers and gives each analysis to an idle one: a motion the pool does
+not explain takes seconds (the separation search of :mod:`.reverse_control.separation`: ~1.2 s CPU for a
+min-jerk return to half-sitting against ~0.1 s for a paper motion), and with one worker the next motion's
+analysis waited behind it. No ROS here.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable
@@ -67,3 +73,58 @@ def start(pool_path: Path, on_ready: Callable[[int], None] | None = None) -> Pro
     if on_ready is not None:
         started.add_done_callback(lambda future: on_ready(future.result()) if not future.exception() else None)
     return executor
+
+
+class AnalysisProcesses:
+    """``count`` worker processes (:func:`start`); :meth:`run` gives an analysis to the least busy one.
+
+    :meth:`run` blocks its caller (a thread of the caller's own: one per analysis that may run at once); with
+    ``count`` threads calling it, ``count`` analyses run side by side, so a long one (an unexplained motion)
+    does not hold back the next. Results may then come out of order; each carries its motion. A worker that
+    died is replaced by a new one (its analysis fails with :class:`BrokenProcessPool`, the others go on).
+    ``on_ready(pids)`` is called once, when every worker has loaded the pool.
+    """
+
+    def __init__(self, pool_path: Path, count: int = 1, on_ready: Callable[[list[int]], None] | None = None) -> None:
+        if count < 1:
+            msg = f"analysis processes: count must be >= 1, got {count}"
+            raise ValueError(msg)
+        self.pool_path = pool_path
+        self._lock = threading.Lock()
+        self._ready: list[int] = []
+        self._on_ready = on_ready
+        self._executors = [start(pool_path, self._one_ready) for _ in range(count)]
+        self._running = [0] * count
+
+    @property
+    def count(self) -> int:
+        return len(self._executors)
+
+    def _one_ready(self, pid: int) -> None:
+        with self._lock:
+            self._ready.append(pid)
+            done = len(self._ready) == len(self._executors)
+        if done and self._on_ready is not None:
+            self._on_ready(sorted(self._ready))
+
+    def run(self, trajectory: JointTrajectory, options: RecognitionOptions,
+            max_rate_hz: float = 0.0) -> tuple[RecognitionResult, float, int]:
+        """:func:`analyze` in the worker with the fewest analyses running (the first of them on a tie)."""
+        with self._lock:
+            k = min(range(len(self._executors)), key=self._running.__getitem__)
+            self._running[k] += 1
+            executor = self._executors[k]
+        try:
+            return executor.submit(analyze, trajectory, options, max_rate_hz).result()
+        except BrokenProcessPool:
+            with self._lock:
+                if self._executors[k] is executor:  # not yet replaced by another caller
+                    self._executors[k] = start(self.pool_path)
+            raise
+        finally:
+            with self._lock:
+                self._running[k] -= 1
+
+    def shutdown(self) -> None:
+        for executor in self._executors:
+            executor.shutdown(wait=False, cancel_futures=True)

@@ -89,6 +89,14 @@ class MotionReady:
     warnings: list[str] = field(default_factory=list)
     end_ns: int | None = None  # exact stamp of the motion's last sample [ns]
 
+    def describe(self) -> str:
+        """One line: duration, start, samples, how it ended, its warnings."""
+        segment = self.segment
+        flags = ", truncated" if segment.truncated else ""
+        warnings = f"; {len(self.warnings)} warning(s): " + "; ".join(self.warnings) if self.warnings else ""
+        return (f"{segment.end_s - segment.start_s:.3f} s from t={segment.start_s:.3f} s, {segment.n_samples} samples "
+                f"({segment.end_reason}{flags}){warnings}")
+
 
 @dataclass
 class MotionRefused:

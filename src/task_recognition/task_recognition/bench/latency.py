@@ -1,9 +1,16 @@
-"""``task-recognition bench latency [--rate 200] [--motions 9] [--json]``: time from the publication of a
-motion's last sample to the arrival of its result, through real DDS (:mod:`task_recognition.bench.live`).
+"""Time from the publication of a motion's last sample to the arrival of its result, through real DDS.
+
+``task-recognition bench latency [--rate 200] [--motions 9] [--analysis-processes N] [--json]``
+(:mod:`task_recognition.bench.live`).
 
 A motion ends for the recognizer when the robot has rested ``settle_time_s``; its last sample is the one at which
-it settled. The latency includes the reorder window, the analysis (``analysis_s`` is reported apart) and two
-DDS hops on this machine.
+it settled. The latency includes the reorder window, the analysis (``analysis_ms_median`` is reported apart) and
+two DDS hops on this machine.
+
+The stream alternates paper motions and min-jerk returns to half-sitting, which the recognizer sees as motions
+too (half of the results). A return is no stack of tasks: the pool does not explain it, and its analysis (the
+separation search) takes ~10x a paper motion's, so the median over all results falls between the two kinds.
+``paper`` and ``returns`` give each kind's figures apart.
 """
 
 from __future__ import annotations
@@ -23,21 +30,30 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--rate", type=float, default=200.0, help="JointState rate [Hz] (default %(default)s)")
     parser.add_argument("--motions", type=int, default=9, help="paper motions streamed (default %(default)s)")
     parser.add_argument("--domain", type=int, default=None)
+    parser.add_argument("--analysis-processes", type=int, default=None,
+                        help="the recognizer's analysis_processes (default: its configured value)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    run = run_live(args.rate, args.motions * CYCLE_S + 0.5, args.domain)
+    recognizer_args = () if args.analysis_processes is None else ("-p", f"analysis_processes:={args.analysis_processes}")
+    run = run_live(args.rate, args.motions * CYCLE_S + 0.5, args.domain, recognizer_args=recognizer_args)
     latencies = run.latencies_ms()
     analysis = np.array([r.report.get("analysis_time_s", np.nan) for r in run.results]) * 1e3
-    figures = {
-        "rate_hz": args.rate,
-        "results": int(latencies.size),
-        "latency_ms": {"median": _round(np.median(latencies)), "p90": _round(np.percentile(latencies, 90)),
-                       "max": _round(np.max(latencies))} if latencies.size else None,
-        "analysis_ms_median": _round(np.nanmedian(analysis)) if analysis.size else None,
-        "latencies_ms": [_round(v) for v in latencies],
-    }
+    paper = {id(result) for _, result in run.matched() if result is not None}
+    kinds = {"paper": [r for r in run.results if id(r) in paper], "returns": [r for r in run.results if id(r) not in paper]}
+    figures = {"rate_hz": args.rate, "results": int(latencies.size), **_figures(latencies, analysis)}
+    for kind, results in kinds.items():
+        figures[kind] = {"results": len(results), **_figures(run.latencies_ms(results), np.array(
+            [r.report.get("analysis_time_s", np.nan) for r in results]) * 1e3)}
+    figures["latencies_ms"] = [_round(v) for v in latencies]
     print(json.dumps(figures) if args.json else "\n".join(f"{k:>20}: {v}" for k, v in figures.items()))
     return 0
+
+
+def _figures(latencies: np.ndarray, analysis: np.ndarray) -> dict:
+    """Median, p90 and max of ``latencies`` [ms]; median of ``analysis`` [ms]."""
+    return {"latency_ms": {"median": _round(np.median(latencies)), "p90": _round(np.percentile(latencies, 90)),
+                           "max": _round(np.max(latencies))} if latencies.size else None,
+            "analysis_ms_median": _round(np.nanmedian(analysis)) if np.isfinite(analysis).any() else None}
 
 
 def _round(value: float) -> float:

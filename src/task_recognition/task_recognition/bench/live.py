@@ -113,10 +113,11 @@ class LiveRun:
             out.append((motion, inside[0] if inside else None))
         return out
 
-    def latencies_ms(self) -> np.ndarray:
-        """Latency of every result whose last sample was published here [ms]."""
+    def latencies_ms(self, results: list[Result] | None = None) -> np.ndarray:
+        """Latency of every result (of ``results``, default all) whose last sample was published here [ms]."""
         index = {int(s): int(p) for s, p in zip(self.stamps, self.publish_ns)}
-        return np.array([(r.arrival_ns - index[r.end_ns]) * 1e-6 for r in self.results if r.end_ns in index])
+        return np.array([(r.arrival_ns - index[r.end_ns]) * 1e-6 for r in (self.results if results is None else results)
+                         if r.end_ns in index])
 
 
 def _wait_until_ready(recognizer: NodeProcess) -> None:

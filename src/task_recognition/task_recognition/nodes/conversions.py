@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from ..bag_format import WORLD_FRAME
 from ..joint_state_cdr import CdrError, JointStateReader
 from ..messages import ns_to_sec_nanosec, poses_to_array, set_pose, stamp_to_ns
-from ..results import RecognitionResult
+from ..results import RecognitionResult, SegmentResult
 
 WARN, OK = DiagnosticStatus.WARN, DiagnosticStatus.OK
 
@@ -150,3 +150,35 @@ def ground_truth_names(text: str) -> tuple[str, list[str]]:
         return str(doc.get("scenario", "")), [str(task["name"]) for task in doc.get("tasks", [])]
     except (ValueError, TypeError, KeyError, AttributeError):
         return "", []
+
+
+def segment_arrays(result: RecognitionResult, first_stamp_s: float, hardware_id: str,
+                   last_ns: int | None = None) -> list[DiagnosticArray]:
+    """The ``~/segments`` messages of ``result`` (one per constant stack, see the module docstring) for a motion
+    whose first sample is stamped ``first_stamp_s`` [s] and last ``last_ns`` (the last stack's stamp, if known)."""
+    segments = result.segments or [SegmentResult(0.0, result.duration_s, result)]
+    arrays = []
+    for index, segment in enumerate(segments, start=1):
+        end_ns = int(round((first_stamp_s + segment.end_s) * 1e9))
+        if index == len(segments) and last_ns is not None:
+            end_ns = last_ns
+        array = result_to_diagnostics(segment.result, ns_to_stamp(end_ns), hardware_id)
+        flagged = result_flagged(segment.result)
+        head = DiagnosticStatus(level=WARN if flagged else OK, name="segment", hardware_id=hardware_id,
+                                message=f"stack {index} of {len(segments)}: {segment.start_s:.3f}-{segment.end_s:.3f} s, "
+                                        f"{', '.join(segment.result.names) or no_task(segment.result)}"
+                                        + (f" [{result_caveat(segment.result)}]" if flagged else ""))
+        head.values = [KeyValue(key=key, value=value) for key, value in (
+            ("index", str(index)), ("count", str(len(segments))),
+            ("start_s", repr(segment.start_s)), ("end_s", repr(segment.end_s)),
+            ("start_stamp_s", repr(first_stamp_s + segment.start_s)), ("end_stamp_s", repr(first_stamp_s + segment.end_s)),
+            ("explained", "true" if segment.result.explained else "false"),
+            ("at_rest", "true" if segment.result.at_rest else "false"))]
+        array.status.insert(0, head)
+        arrays.append(array)
+    return arrays
+
+
+def no_task(result: RecognitionResult) -> str:
+    """What a result without tasks says instead of their names."""
+    return "no task (at rest)" if result.at_rest else "no task"

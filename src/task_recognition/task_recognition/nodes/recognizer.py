@@ -29,19 +29,23 @@ Outputs (results reliable + transient_local):
 
 JointStates are taken serialized (``raw``) and read by :class:`~task_recognition.joint_state_cdr.JointStateReader`
 (rclpy's own deserialisation for what it does not read): an rclpy message object per sample cost more than the
-whole stream handling at 1 kHz. Callbacks run on one executor thread (rclpy's EventsExecutor); analyses run in a worker process
-(:mod:`task_recognition.analysis_worker`), so samples keep being read, at 1 kHz, during an analysis.
+whole stream handling at 1 kHz. Callbacks run on one executor thread (rclpy's EventsExecutor); analyses run in
+``analysis_processes`` worker processes (:class:`task_recognition.analysis_worker.AnalysisProcesses`), so samples
+keep being read, at 1 kHz, during an analysis, and a motion the pool does not explain (seconds of analysis) does
+not hold back the next motion's result. With more than one, results are published as their analyses end: a
+result may come before that of an earlier motion (each is stamped with its motion's last sample).
 """
 
 from __future__ import annotations
 
 import json
+import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -56,11 +60,11 @@ from ..messages import pose_to_xyzquat, stamp_to_ns
 from ..pool import load_pool
 from .. import analysis_worker
 from ..reverse_control import RecognitionOptions
-from ..results import AT_REST_NOTE, Method, RecognitionResult, SegmentResult
-from ..robot import RobotModel
+from ..results import AT_REST_NOTE, Method, RecognitionResult
 from ..segmentation import SegmentationParams
 from ..stream import MotionReady, MotionRefused, Notice, StreamParams, StreamSession
-from .conversions import OK, WARN, joint_state_fields, ns_to_stamp, result_caveat, result_flagged, result_to_diagnostics, status_array
+from .conversions import (OK, WARN, joint_state_fields, no_task, ns_to_stamp, result_caveat, result_flagged,
+                          result_to_diagnostics, segment_arrays, status_array)
 from .markers import result_marker_array
 from .parameters import ParamSpec, declare_parameters, help_text
 from .qos import LATCHED_QOS, stream_qos
@@ -73,7 +77,7 @@ LOG_THROTTLE_S = 5.0  # a repeated warning of one kind is logged at most this of
 POLL_PERIOD_S = 0.05  # stream session timer (timeouts, held samples)
 STATS_PERIOD_S = 1.0  # stream counters on /diagnostics
 SEGMENT_QUEUE_DEPTH = 100  # ~/segments messages kept for a slow subscriber
-WORKER_READY = "analysis process ready"  # logged once the analysis process has loaded the pool
+WORKER_READY = "analysis processes ready"  # logged once every analysis process has loaded the pool
 
 SPECS = [
     ParamSpec("pool_file", str, "task pool YAML; a relative path is looked up in the current directory, then in "
@@ -106,6 +110,9 @@ SPECS = [
     ParamSpec("max_analysis_rate_hz", float, "a motion sampled faster is analysed on every k-th sample, at most this "
               "rate [Hz] (0: all samples; decimating exact simulated data changes its results)", low=0.0,
               high=100_000.0),
+    ParamSpec("analysis_processes", int, "analyses that may run at once, each in a process of its own (a long "
+              "analysis, of a motion the pool does not explain, then does not hold back the next)", low=1, high=16,
+              read_only=True),
     ParamSpec("max_pending_analyses", int, "motions waiting for the analysis process at most; beyond, a motion is "
               "refused (logged, /diagnostics WARN)", low=1, high=1000),
     ParamSpec("auto_analyze", bool, "analyse every motion when it ends (else only on ~/analyze)"),
@@ -131,12 +138,6 @@ def stream_params(values: dict[str, Any]) -> StreamParams:
     return params
 
 
-def required_joints(robot: RobotModel) -> list[str]:
-    """Joints the pool's robot drives: a stream that lacks one cannot be analysed (locked joints may be absent)."""
-    locked = set(robot.locked_joints)
-    return [name for name in robot.actuated_joints if name not in locked]
-
-
 class RecognizerNode(Node):
     """Thin adapter: messages → :class:`StreamSession` → ``recognize`` → messages (see the module docstring)."""
 
@@ -149,8 +150,10 @@ class RecognizerNode(Node):
         self.source = self.resolve_topic_name("joint_states")
         self.session = self._new_session()
         self._reader = JointStateReader()
-        self._worker = analysis_worker.start(pool_path, self._worker_ready)  # one process: never stalls the intake
-        self._publisher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="results")  # waits for the worker
+        count = self.values["analysis_processes"]  # processes: an analysis never stalls the intake
+        self._workers = analysis_worker.AnalysisProcesses(pool_path, count, self._worker_ready)
+        self._publisher = ThreadPoolExecutor(max_workers=count, thread_name_prefix="results")  # wait for the workers
+        self._publishing = threading.Lock()  # one result's outputs at a time, and its analysis number
         self._logged: dict[str, float] = {}
         self._pending: list[Future] = []
         self.backlog_refused = 0
@@ -174,12 +177,12 @@ class RecognizerNode(Node):
         self.get_logger().info(f"listening on {self.source}; results on {self.detected_pub.topic_name} and "
                                f"{self.report_pub.topic_name}; method {self.values['method']}")
 
-    def _worker_ready(self, pid: int) -> None:
-        self.get_logger().info(f"{WORKER_READY} (pid {pid})")
+    def _worker_ready(self, pids: list[int]) -> None:
+        self.get_logger().info(f"{WORKER_READY} (pid {', '.join(map(str, pids))})")
 
     def _new_session(self) -> StreamSession:
         return StreamSession(stream_params(self.values), segmentation_params(self.values), source=self.source,
-                             required_joints=required_joints(self.pool.robot),
+                             required_joints=self.pool.robot.controlled_joints,
                              use_base_pose=self.values["use_base_pose"])
 
     def _on_parameters_set(self, params) -> None:
@@ -216,7 +219,7 @@ class RecognizerNode(Node):
     def _handle(self, events: list) -> None:
         for event in events:
             if isinstance(event, MotionReady):
-                self._log("info", "segment", f"motion segmented: {_describe(event)}")
+                self._log("info", "segment", f"motion segmented: {event.describe()}")
                 if self.values["auto_analyze"]:
                     self._submit(event)
             elif isinstance(event, MotionRefused):
@@ -247,24 +250,23 @@ class RecognizerNode(Node):
             options = RecognitionOptions(method=Method(self.values["method"]),
                                          epsilon=self.values["epsilon"] if self.values["epsilon"] > 0 else None,
                                          skip_ms=self.values["skip_ms"])
-            result, elapsed, step = self._worker.submit(analysis_worker.analyze, segment.trajectory, options,
-                                                        self.values["max_analysis_rate_hz"]).result()
+            result, elapsed, step = self._workers.run(segment.trajectory, options, self.values["max_analysis_rate_hz"])
         except TaskRecognitionError as err:
             self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: {err}")
             return False, f"analysis failed: {err}"
         except BrokenProcessPool:
-            self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: the analysis "
-                                    "process died; starting a new one")
-            self._worker = analysis_worker.start(self.pool_path, self._worker_ready)
+            self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: its analysis "
+                                    "process died; a new one was started")
             return False, "analysis failed: the analysis process died"
         except Exception as err:  # noqa: BLE001 - a node logs and keeps running
             self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: "
                                     f"{type(err).__name__}: {err}")
             return False, f"analysis failed: {type(err).__name__}: {err}"
         result.warnings.extend(motion.warnings)
-        self.analyses += 1
-        self.publish_result(result, motion, elapsed, step)
-        names = ", ".join(result.names) or f"({_no_task(result)})"
+        with self._publishing:
+            self.analyses += 1
+            self.publish_result(result, motion, elapsed, step)
+        names = ", ".join(result.names) or f"({no_task(result)})"
         caveat = f" [{result_caveat(result)}]" if result_flagged(result) else ""
         self.get_logger().info(f"detected: {names} ({elapsed:.3f} s analysis){caveat}")
         return True, f"detected: {names} (motion {segment.start_s:.3f}-{segment.end_s:.3f} s, " \
@@ -333,47 +335,7 @@ class RecognizerNode(Node):
 
     def close(self) -> None:
         self._publisher.shutdown(wait=False, cancel_futures=True)
-        self._worker.shutdown(wait=False, cancel_futures=True)
-
-
-def segment_arrays(result: RecognitionResult, first_stamp_s: float, hardware_id: str,
-                   last_ns: int | None = None) -> list[DiagnosticArray]:
-    """The ``~/segments`` messages of ``result`` (one per constant stack, see the module docstring) for a motion
-    whose first sample is stamped ``first_stamp_s`` [s] and last ``last_ns`` (the last stack's stamp, if known)."""
-    segments = result.segments or [SegmentResult(0.0, result.duration_s, result)]
-    arrays = []
-    for index, segment in enumerate(segments, start=1):
-        end_ns = int(round((first_stamp_s + segment.end_s) * 1e9))
-        if index == len(segments) and last_ns is not None:
-            end_ns = last_ns
-        array = result_to_diagnostics(segment.result, ns_to_stamp(end_ns), hardware_id)
-        flagged = result_flagged(segment.result)
-        head = DiagnosticStatus(level=WARN if flagged else OK, name="segment", hardware_id=hardware_id,
-                                message=f"stack {index} of {len(segments)}: {segment.start_s:.3f}-{segment.end_s:.3f} s, "
-                                        f"{', '.join(segment.result.names) or _no_task(segment.result)}"
-                                        + (f" [{result_caveat(segment.result)}]" if flagged else ""))
-        head.values = [KeyValue(key=key, value=value) for key, value in (
-            ("index", str(index)), ("count", str(len(segments))),
-            ("start_s", repr(segment.start_s)), ("end_s", repr(segment.end_s)),
-            ("start_stamp_s", repr(first_stamp_s + segment.start_s)), ("end_stamp_s", repr(first_stamp_s + segment.end_s)),
-            ("explained", "true" if segment.result.explained else "false"),
-            ("at_rest", "true" if segment.result.at_rest else "false"))]
-        array.status.insert(0, head)
-        arrays.append(array)
-    return arrays
-
-
-def _no_task(result: RecognitionResult) -> str:
-    """What a result without tasks says instead of their names."""
-    return "no task (at rest)" if result.at_rest else "no task"
-
-
-def _describe(motion: MotionReady) -> str:
-    segment = motion.segment
-    flags = ", truncated" if segment.truncated else ""
-    warnings = f"; {len(motion.warnings)} warning(s): " + "; ".join(motion.warnings) if motion.warnings else ""
-    return (f"{segment.end_s - segment.start_s:.3f} s from t={segment.start_s:.3f} s, {segment.n_samples} samples "
-            f"({segment.end_reason}{flags}){warnings}")
+        self._workers.shutdown()
 
 
 def main(argv: list[str] | None = None) -> int:

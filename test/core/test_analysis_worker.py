@@ -1,0 +1,68 @@
+"""The recognizer's analysis processes (no ROS): results equal ``recognize()`` in this process, and with two
+processes a long analysis (a motion the pool does not explain) does not hold back a short one."""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from sot_sim.scenarios import load_scenarios, simulate_scenario
+from task_recognition.analysis_worker import AnalysisProcesses
+from task_recognition.bench.live_stream import min_jerk
+from task_recognition.config import config_file
+from task_recognition.pool import load_pool
+from task_recognition.reverse_control import RecognitionOptions, recognize
+from task_recognition.trajectory import JointTrajectory
+
+RATE_HZ = 200.0
+
+
+def _trajectories() -> tuple[JointTrajectory, JointTrajectory]:
+    """Paper motion 2a (short analysis) and the min-jerk return from its end to its start, between rests (as
+    ``bench latency`` streams it: no stack of tasks, the separation search, ~10x longer)."""
+    scenarios = load_scenarios(config_file("scenarios.yaml"))
+    pool = scenarios.load_pool()
+    names = list(pool.robot.actuated_joints)
+    motion = simulate_scenario(scenarios["2a"], pool, scenarios, rate_hz=RATE_HZ).trajectory(names)
+    q0, q_end = motion.positions[0], motion.positions[-1]
+    back = np.vstack([np.repeat(q_end[None], 5, axis=0), min_jerk(q_end, q0, int(1.5 * RATE_HZ)),
+                      np.repeat(q0[None], int(0.5 * RATE_HZ), axis=0)])
+    ret = JointTrajectory(np.arange(back.shape[0]) / RATE_HZ, names, back, source="return")
+    return motion, ret
+
+
+def test_two_analysis_processes_give_recognize_results_and_a_long_analysis_does_not_hold_back_a_short_one(
+        config_dir) -> None:
+    """The return is submitted first, the paper motion 0.2 s later (as the next motion would be): its result
+    comes before the return's, and both results equal ``recognize()`` here, field by field (floats bit for bit)."""
+    motion, ret = _trajectories()
+    options = RecognitionOptions()
+    ready: list[list[int]] = []
+    workers = AnalysisProcesses(config_dir / "task_pool.yaml", 2, ready.append)
+    finished: dict[str, float] = {}
+
+    def run(name: str, trajectory: JointTrajectory):
+        result = workers.run(trajectory, options)
+        finished[name] = time.monotonic()
+        return result
+
+    try:
+        with ThreadPoolExecutor(max_workers=2) as threads:
+            workers.run(motion, options)  # warm (imports done at the first analysis)
+            deadline = time.monotonic() + 120.0
+            while not ready and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert ready and len(ready[0]) == 2, f"the two analysis processes did not get ready: {ready}"
+            long = threads.submit(run, "return", ret)
+            time.sleep(0.2)
+            short = threads.submit(run, "motion", motion)
+            (ret_result, _, ret_step), (result, _, step) = long.result(), short.result()
+    finally:
+        workers.shutdown()
+    assert finished["motion"] < finished["return"], "the paper motion waited for the return's analysis"
+    assert step == ret_step == 1
+    pool = load_pool(config_dir / "task_pool.yaml")  # the workers' pool, loaded here
+    assert result.to_dict() == recognize(motion, pool, options).to_dict()
+    assert ret_result.to_dict() == recognize(ret, pool, options).to_dict()
