@@ -19,24 +19,71 @@ def _qos():
     return LATCHED_QOS
 
 
-def test_sot_sim_to_recognizer_gives_the_scenario_task_set_and_a_late_subscriber_still_gets_it(
+def header_s(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def offline_result(joint_states: list, overrides: dict) -> dict:
+    """The ``to_dict()`` of ``recognize()`` in this process on the motion a recognizer with its default parameters
+    and ``overrides`` cuts from these messages (the core's stream session: the node's own), with the motion's
+    warnings and segment, as JSON."""
+    from task_recognition.config import config_file
+    from task_recognition.messages import stamp_to_ns
+    from task_recognition.nodes.parameters import load_defaults
+    from task_recognition.nodes.recognizer import SPECS, segmentation_params, stream_params
+    from task_recognition.pool import load_pool
+    from task_recognition.results import Method
+    from task_recognition.reverse_control import RecognitionOptions, recognize
+    from task_recognition.stream import MotionReady, StreamSession
+
+    values = {**load_defaults("recognizer", SPECS), **overrides}
+    pool = load_pool(config_file(values["pool_file"]))
+    session = StreamSession(stream_params(values), segmentation_params(values), required_joints=pool.robot.controlled_joints,
+                            use_base_pose=values["use_base_pose"])
+    for k, msg in enumerate(joint_states):
+        session.joint_state(stamp_to_ns(msg.header.stamp), list(msg.name), list(msg.position), 0.001 * k)
+    for k in range(40):  # the stream stops: what is held comes out
+        session.poll(0.001 * len(joint_states) + 0.05 * (k + 1))
+    motions = [event for event in session.take_events() if isinstance(event, MotionReady)]
+    assert len(motions) == 1, f"the stream session cut {len(motions)} motions"
+    options = RecognitionOptions(method=Method(values["method"]), epsilon=values["epsilon"] if values["epsilon"] > 0 else None,
+                                 skip_ms=values["skip_ms"])
+    result = recognize(motions[0].segment.trajectory, pool, options)
+    result.warnings.extend(motions[0].warnings)
+    return json.loads(json.dumps({**result.to_dict(), "segment": motions[0].segment.describe()}))
+
+
+def test_sot_sim_to_recognizer_gives_the_scenario_task_set_equal_to_offline_recognize_and_a_late_subscriber_gets_it(
         ros_env: dict, tmp_path: Path) -> None:
     """Motion 2b streamed by sot_sim is segmented and analysed automatically: the detected set equals the
-    ground truth, each status carries order/score/gain/target/subsumes, the JSON report matches, and a
-    subscriber that joins after the result still receives it (reliable + transient_local)."""
+    ground truth, each status carries order/score/gain/target/subsumes, the JSON report matches and equals, field
+    by field, ``recognize()`` in this process on the samples the node was sent (the node's analysis processes and
+    stream path change nothing), and a subscriber that joins after the result still receives it (reliable +
+    transient_local). The base is reconstructed from the support foot, as in ``bench latency``: sot_sim waits
+    for ``joint_states`` subscribers only, and its first base poses can reach a subscriber that is not matched
+    yet (seen here at load 20: the node then falls back to the support foot, with a warning)."""
     from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import String
+    from task_recognition.nodes.qos import stream_qos
 
-    with listener(ros_env) as ros, nodes(start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log")):
+    overrides = {"use_base_pose": False}
+    with listener(ros_env) as ros, nodes(start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log",
+                                                    ros_args=["-p", "use_base_pose:=false"])):
+        ros.subscribe(JointState, "/joint_states", stream_qos(5000))  # what the recognizer is sent
         ros.subscribe(DiagnosticArray, "/recognizer/detected_tasks", _qos())
         ros.subscribe(String, "/recognizer/report", _qos())
         ros.subscribe(String, "/ground_truth", _qos())
         ros.subscribe(DiagnosticArray, "/recognizer/segments", 10)
         assert ros.spin_until(lambda: ros.matched("/recognizer/segments"), 20.0), "~/segments not matched"
-        with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2b", *FAST_SIM])):
+        with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log",
+                              ros_args=["-p", "scenario:=2b", "-p", "min_subscribers:=2", *FAST_SIM])):
             arrived = ros.spin_until(lambda: ros.messages["/recognizer/detected_tasks"] and
                                      ros.messages["/recognizer/report"] and ros.messages["/ground_truth"] and
                                      ros.messages["/recognizer/segments"], 25.0)
+            if arrived:  # the samples after the motion's end, which the node saw before it cut it
+                end_s = json.loads(ros.messages["/recognizer/report"][-1].data)["segment"]["end_s"]
+                ros.spin_until(lambda: header_s(ros.messages["/joint_states"][-1]) > end_s + 0.5, 20.0)
         log = (tmp_path / "recognizer.log").read_text()
         missing = [topic for topic, got in ros.messages.items() if not got]
         assert arrived, f"nothing on {missing}; recognizer log:\n{log[-1500:]}"
@@ -54,6 +101,9 @@ def test_sot_sim_to_recognizer_gives_the_scenario_task_set_and_a_late_subscriber
         assert [task["name"] for task in report["tasks"]] == [
             s.name for s in sorted(result.status, key=lambda s: int(status_values(s)["order"]))]
         assert report["segment"]["samples"] >= 100 and report["segment"]["end_reason"] in ("settled", "stream_stopped")
+        offline = offline_result(ros.messages["/joint_states"], overrides)
+        assert report["segment"] == offline["segment"], "the node and the stream session here cut other motions"
+        assert {key: report[key] for key in offline} == offline
 
         segment = ros.messages["/recognizer/segments"][-1]  # one constant stack: one message, its set first
         head = segment.status[0]
