@@ -50,7 +50,8 @@ def test_two_analysis_processes_give_recognize_results_and_a_long_analysis_does_
 
     try:
         with ThreadPoolExecutor(max_workers=2) as threads:
-            workers.run(motion, options)  # warm (imports done at the first analysis)
+            warm = [threads.submit(workers.run, motion, options) for _ in range(2)]  # one in each process
+            [future.result() for future in warm]  # (the lazy imports of a process's first analysis)
             deadline = time.monotonic() + 120.0
             while not ready and time.monotonic() < deadline:
                 time.sleep(0.05)
