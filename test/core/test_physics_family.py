@@ -74,3 +74,20 @@ def test_a_stack_the_generator_cannot_draw_is_excluded_not_a_benchmark_failure(p
     spec = next(s for s in family.specs(3, 1) if s.name.endswith("random 002"))
     motion = family.build(spec, pool)
     assert motion.excluded == "infeasible" and motion.truth == [] and motion.name == spec.name
+
+
+def test_a_motion_explained_on_the_selection_samples_only_is_selected_again_on_every_sample(pool):
+    """Stiff servos, seed 1, random 000 (1 mrad RMS of lag): on the selection's 64 samples the forward /
+    pruning fixed point reaches the noise floor, while on every sample the residual stays above it (servo lag
+    between the selection samples). The result must not be that fixed point (every pool task, unexplained and
+    without a word): the selection runs again on every sample, where separation picks the true set and flags it."""
+    from task_recognition.reverse_control import recognize
+
+    family = load_family("physics-stiff")
+    spec = next(s for s in family.specs(1, 1) if s.name.endswith("random 000"))
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(t.name for t in result.tasks) == sorted(motion.truth) == ["com", "right_screw", "two_feet"]
+    assert not result.explained
+    warning = next(w for w in result.warnings if "separation" in w)
+    assert "left unexplained" in warning and "undecided" not in warning

@@ -57,7 +57,10 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
 
     Selection runs on evenly spaced samples (:data:`SELECTION_SAMPLES`), with the Jacobians of every pool task
     there; the report (fits, targets, residuals) on every sample, with the Jacobians of the selected tasks only
-    and the gazed points the selection settled on.
+    and the gazed points the selection settled on. When the robust selection explained its samples to their
+    noise floor but the report on every sample is not explained (model error between the selection's samples:
+    servo lag), the selection runs again on every sample, so that such a motion is chosen by separation and
+    flagged rather than reported as the forward answer without a word.
 
     BLAS runs on one thread meanwhile (for the whole process): the matrices are small (at most nv × samples),
     where handing work to a second thread costs more than it saves — on a busy 2-core machine, much more. And the
@@ -146,6 +149,17 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
     full = SelectionProblem(motion, kin, options.epsilon, reg, errors, shares_rows_with=local)
     result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates if options.candidate_fits else None)
+    if method is Method.ROBUST and separation is None and chosen and not result.explained:
+        # the selection's samples were explained to their floor, every sample is not: select on every sample
+        every_kin = pool_kinematics(motion, pool, data=data)
+        if mask is not None:
+            every_kin = masked_kinematics(every_kin, mask)
+        every = SelectionProblem(motion, every_kin, options.epsilon, reg, errors)
+        chosen, every_candidates, separation = select(method, every, pool)
+        if separation is not None:
+            warnings.append(separation_warning(separation))
+        result = report(method, pool, every, every_candidates, chosen, every,
+                        every_candidates if options.candidate_fits else None)
     result.warnings[:0] = warnings
     return result
 
