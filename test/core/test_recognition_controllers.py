@@ -130,3 +130,19 @@ def test_each_task_carries_the_share_of_the_motion_it_alone_explains(pool: TaskP
     for task in result.tasks:
         assert 0.0 < task.share <= 1.0
     assert all(t["share"] == task.share for t, task in zip(result.to_dict()["tasks"], result.tasks))
+
+
+def test_a_set_explained_on_the_selection_samples_only_is_kept_flagged_when_every_sample_reaches_its_floor_with_more(pool: TaskPool):
+    """pink + joint limits, seed 1, motion 002: the true set explains the selection's samples to their floor but
+    not every sample (the bounds' chatter between them). Selected again on every sample, the fixed point reaches
+    that floor only with a spurious task fitted to the chatter (two_feet): the first set is kept, and the result
+    says that it is not explained, and where."""
+    from task_recognition.bench.families import load_family
+
+    family = load_family("pink+limits")
+    spec = next(s for s in family.specs(3, 1) if s.name.endswith("002"))
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == sorted(motion.truth) == ["chest", "com", "gaze", "left_screw"]
+    assert not result.explained
+    assert any("left unexplained between the selection samples" in w for w in result.warnings)

@@ -59,8 +59,9 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     there; the report (fits, targets, residuals) on every sample, with the Jacobians of the selected tasks only
     and the gazed points the selection settled on. When the robust selection explained its samples to their
     noise floor but the report on every sample is not explained (model error between the selection's samples:
-    servo lag), the selection runs again on every sample, so that such a motion is chosen by separation and
-    flagged rather than reported as the forward answer without a word.
+    servo lag), the selection runs again on every sample: if it does not reach the noise floor there either, the
+    set is chosen by separation (and flagged); if it does, with tasks fitted to the motion between the selection
+    samples, the first set is kept, flagged as not explained.
 
     BLAS runs on one thread meanwhile (for the whole process): the matrices are small (at most nv × samples),
     where handing work to a second thread costs more than it saves — on a busy 2-core machine, much more. And the
@@ -155,11 +156,14 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         if mask is not None:
             every_kin = masked_kinematics(every_kin, mask)
         every = SelectionProblem(motion, every_kin, options.epsilon, reg, errors)
-        chosen, every_candidates, separation = select(method, every, pool)
-        if separation is not None:
+        again, every_candidates, separation = select(method, every, pool)
+        if separation is not None:  # chosen by separation on every sample, and flagged
+            chosen = again
             warnings.append(separation_warning(separation))
-        result = report(method, pool, every, every_candidates, chosen, every,
-                        every_candidates if options.candidate_fits else None)
+            result = report(method, pool, every, every_candidates, chosen, every,
+                            every_candidates if options.candidate_fits else None)
+        else:  # a fixed point at the floor of every sample too, with tasks fitted to what lies between: keep the first
+            warnings.append(unexplained_warning(result))
     result.warnings[:0] = warnings
     return result
 
@@ -201,6 +205,12 @@ def recognize_stacks(
 def _skipped(relative: np.ndarray, skip_ms: float) -> int:
     """Samples that ``skip_ms`` drops at the start."""
     return int(np.count_nonzero(relative < skip_ms / 1000.0 - 1e-12))
+
+
+def unexplained_warning(result: RecognitionResult) -> str:
+    """The warning of a set explained on the selection's samples only (the motion between them is not)."""
+    return (f"{100 * result.unexplained_share:.2g} % of the motion is left unexplained between the selection samples "
+            "(model error above the noise floor): the tasks may be incomplete or include spurious ones")
 
 
 def separation_warning(separation: Separation) -> str:
