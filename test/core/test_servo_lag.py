@@ -96,3 +96,13 @@ def test_a_bad_servo_lag_entry_is_a_one_line_config_error(tmp_path: Path, config
     with pytest.raises(ConfigError, match=r"servo_lag: .*max_time_constant_s") as err:
         load_pool(tmp_path / "pool.yaml")
     assert "\n" not in str(err.value)
+
+
+def test_a_lagged_motion_is_recognised_and_never_explained_by_the_lag(pool: TaskPool, run_2a):
+    """Motion 2a through first-order servos of 50 ms: the true set, with the lag reported, but not explained —
+    the noise floor is that of exact kinematics, and what only the fitted lag explains is model error."""
+    lagged = _lagged(run_2a.trajectory(pool.robot.actuated_joints, pool.robot.root_nq), pool, LAG_S)
+    result = recognize(lagged, pool)
+    assert sorted(result.names) == ["com", "right_grab", "two_feet"]
+    assert not result.explained
+    assert result.regularisation["servo_lag"]["time_constant_s"] == pytest.approx(LAG_S, rel=0.1)

@@ -18,6 +18,14 @@ q̈ = −λ q̇, so an unbounded τ = 1/λ would absorb a whole missing task; wi
 ~3 s⁻¹, τ_max 0.1 s) the lag can remove at most a fraction of such a motion, and a motion with a task outside
 the pool stays unexplained. Kinematic data (no servos) fit τ ≈ 0. One τ, not one per joint: a free per-joint
 lag would be nv unknowns, as many as a missing task needs.
+
+The lag helps tell sets apart (forward gains, pruning, separation), but it never makes a motion *explained*: the
+noise floor ε is that of exact kinematics, and a motion that reaches it only through a fitted lag is a
+servo-tracked one, with model error. So the tests against ε that accept a set — the robust selection's (no
+separation) and the report's ``explained`` — use the residual without the lag's column
+(:func:`residual_without_lag`). Without it a set covering the whole pool (every joint direction but a few) plus
+the lag reached the numerical floor of a physics motion (nominal servos, seed 1, random 023 and 035) and was
+reported explained.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..motion import Motion
+from .row_space import regularised_residual
 
 
 def lag_column(motion: Motion, profile: np.ndarray) -> np.ndarray:
@@ -33,3 +42,12 @@ def lag_column(motion: Motion, profile: np.ndarray) -> np.ndarray:
     if motion.n_samples < 2:
         return np.zeros_like(motion.velocities)
     return -np.gradient(motion.velocities, motion.times_s, axis=0) * profile
+
+
+def residual_without_lag(moments: np.ndarray, upper: np.ndarray, lag: bool) -> float:
+    """min over the bounded coefficients of ∫‖P (q̇ − D c)‖² dt with the lag's column (the last of D, when ``lag``)
+    left out, from the moments (1+m, 1+m) of [P q̇, P D] (``upper`` (m,) the coefficients' bounds)."""
+    m = upper.size
+    if not lag:
+        return regularised_residual(moments[: 1 + m, : 1 + m], upper)[0]
+    return regularised_residual(moments[:m, :m], upper[: m - 1])[0]
