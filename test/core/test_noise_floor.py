@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from task_recognition.bench.families import MotionSpec, load_family
-from task_recognition.motion import Motion, encoder_quanta, prepare_motion
+from task_recognition.motion import NOISELESS_SIGMA_RAD, Motion, encoder_quanta, estimate_position_noise, prepare_motion
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
 from task_recognition.reverse_control.bounds import at_bounds
@@ -174,6 +174,38 @@ def test_velocity_bounds_chattering_in_the_null_space_of_the_tasks_do_not_make_t
     motion = _bench_motion(pool, "pink+limits", 17)
     result = recognize(motion.trajectory, pool)
     assert sorted(result.names) == sorted(motion.truth)
+
+
+def test_exact_data_with_kinks_on_four_fifths_of_the_samples_are_exact():
+    """A coordinate whose velocity kinks at every step for the first four fifths of the motion (a joint chattering
+    between its bounds, or one whose QP active set changes at each step) and is smooth after: the data are exact
+    (the quietest tenth of the residuals is at round-off), white noise of 1e-5 rad is not."""
+    t = np.arange(300) * 0.005
+    xi = np.stack([np.sin(t), 0.3 * t**2], axis=1)
+    chatter = np.zeros(300)
+    chatter[1:240] = np.cumsum(0.2 * (-1.0) ** np.arange(239)) * 0.005  # over 240 samples, then a smooth motion
+    chatter[240:] = chatter[239]
+    xi[:, 1] += chatter
+    assert np.max(estimate_position_noise(xi).quiet_sigma) < NOISELESS_SIGMA_RAD
+    noisy = xi + np.random.default_rng(0).normal(scale=1e-5, size=xi.shape)
+    assert np.min(estimate_position_noise(noisy).quiet_sigma) > 10 * NOISELESS_SIGMA_RAD
+
+
+def test_pink_motion_with_bounds_changing_at_most_steps_is_analysed_as_exact(pool: TaskPool):
+    """Tuning seed 0, pink+limits motion 35: bounds take and release hold at most control steps (kinks on more than
+    three quarters of some coordinates' samples). It was read as noisy, smoothed — joints past their limits,
+    speeds at twice pink's velocity bound — and not explained; as exact data (forward differences) no speed is
+    above the bound."""
+    from task_recognition.bench.controller_families import VELOCITY_LIMIT_SCALE
+
+    bench = _bench_motion(pool, "pink+limits", 35)
+    motion = prepare_motion(bench.trajectory, pool.robot, pool.support.frame_id)
+    assert not motion.smoothed
+    robot = pool.robot
+    limits = np.asarray(robot.model.velocityLimit)
+    bounded = (robot.controlled_mask > 0) & (limits < 1e30)
+    bounded[:6] = False  # the free flyer
+    assert np.max(np.abs(motion.velocities[:, bounded]) / (limits[bounded] * VELOCITY_LIMIT_SCALE)) <= 1.0 + 1e-9
 
 
 def test_a_minimum_jerk_gaze_is_found_as_gaze_not_as_head(pool: TaskPool):

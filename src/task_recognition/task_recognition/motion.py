@@ -25,7 +25,8 @@ from .robot import RobotModel
 from .trajectory import JointTrajectory, to_configurations
 
 NOISELESS_SIGMA_RAD = 1e-7  # below this estimated position noise (quiet_sigma), data are treated as exact
-QUARTILE_OF_ABS_NORMAL = 0.3186  # first quartile of |x| for x ~ N(0, 1)
+QUIET_PERCENTILE = 10.0  # the exactness test reads σ from this percentile of |residual| (quietest tenth)
+PERCENTILE_OF_ABS_NORMAL = 0.12566  # ... that percentile of |x| for x ~ N(0, 1) (Φ⁻¹(0.55))
 GRID_TOLERANCE = 1e-6  # relative to the count: position steps this close to whole counts are on the grid
 MIN_GRID_STEPS = 3  # a grid is only read from a joint that changed count at least this often
 MIN_QUANTUM_RAD = 1e-9  # a smaller "count" is round-off (an encoder of 2^32 counts/rev has 1.5e-9 rad)
@@ -103,7 +104,7 @@ class PositionNoise:
 
     sigma: np.ndarray
     cov: np.ndarray
-    quiet_sigma: np.ndarray | None = None  # (n,) σ read from the quietest quarter of the residuals (exactness test)
+    quiet_sigma: np.ndarray | None = None  # (n,) σ read from the quietest tenth of the residuals (exactness test)
 
 
 def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
@@ -112,9 +113,14 @@ def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
     The residual of a Savitzky–Golay smoother with centre coefficient h₀ has variance σ² (1 − h₀) for white
     noise. σ uses a median-absolute-deviation estimate (robust to the motion's own curvature); the covariance
     keeps the correlations (IK spreads a body's measurement error over several joints). ``quiet_sigma`` reads σ
-    from the first quartile of |residual| instead (0.3186 σ for white noise): it decides whether the data are
-    exact, and stays at round-off for exact motions whose velocity has kinks on up to three quarters of the
-    samples (joints held at velocity bounds that start and stop binding), where the median does not.
+    from the :data:`QUIET_PERCENTILE` th percentile of |residual| instead (0.1257 σ for white noise): it decides
+    whether the data are exact, and stays at round-off for exact motions whose velocity has kinks on up to nine
+    tenths of the samples, where the median does not: joints held at velocity bounds that start and stop
+    binding, and a joint no task determines chattering between its bounds, which changes the QP's active set
+    — and kinks every joint's velocity — at every step (pink+limits, seed 1, motion 046, and seed 0, 035: kinks
+    on more than three quarters of the samples of some coordinates, read as noise by the first quartile; the
+    motions were smoothed, the smoothing put joints past their limits and speeds at twice their bound, and the
+    pool did not explain them).
     """
     n = xi.shape[1]
     if xi.shape[0] < 3 * NOISE_WINDOW:
@@ -124,7 +130,7 @@ def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
     residual = (xi - smooth)[NOISE_WINDOW // 2 : -(NOISE_WINDOW // 2)]
     mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     sigma = 1.4826 * mad / np.sqrt(1.0 - h0)
-    quiet = np.percentile(np.abs(residual), 25, axis=0) / (QUARTILE_OF_ABS_NORMAL * np.sqrt(1.0 - h0))
+    quiet = np.percentile(np.abs(residual), QUIET_PERCENTILE, axis=0) / (PERCENTILE_OF_ABS_NORMAL * np.sqrt(1.0 - h0))
     cov = residual.T @ residual / (residual.shape[0] * (1.0 - h0))
     return PositionNoise(sigma, cov, quiet)
 
