@@ -105,6 +105,8 @@ def format_table(result: RecognitionResult, truth: dict | None) -> str:
         verdict += f"\n{AT_REST_NOTE}"
     elif not result.explained:
         verdict += f"\nmotion not explained by the pool ({result.unexplained_share:.1%} left)"
+    if result.alternatives:
+        verdict += "\nambiguous: as well explained by " + "; ".join("{" + ", ".join(a) + "}" for a in result.alternatives)
     notes = "".join(f"\nwarning: {line}" for line in result.warnings)
     return header + "\n" + "\n".join(lines) + verdict + notes
 

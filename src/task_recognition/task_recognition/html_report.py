@@ -189,6 +189,10 @@ def _tasks_table(tasks: list[DetectedTask], colours: dict) -> str:
 def _verdict(result: RecognitionResult) -> str:
     if result.at_rest:
         return f'<div class="verdict ok" id="verdict">{html.escape(AT_REST_NOTE)}</div>'
+    if result.explained and result.ambiguous:
+        text = (f"motion explained by the pool ({100 * result.unexplained_share:.2g} % left, below ε), but ambiguously: "
+                "other task sets explain it as well (see the warnings)")
+        return f'<div class="verdict bad" id="verdict">{html.escape(text)}</div>'
     if result.explained:
         text = f"motion explained by the pool ({100 * result.unexplained_share:.2g} % left, below ε)"
         return f'<div class="verdict ok" id="verdict">{html.escape(text)}</div>'
@@ -215,7 +219,8 @@ def _segment_verdict(result: RecognitionResult) -> str:
     """The "explained" cell of a segment: at rest, yes, or no with the share left."""
     if result.at_rest:
         return "at rest"
-    return "yes" if result.explained else "no (%.1f %% left)" % (100 * result.unexplained_share)
+    verdict = "yes" if result.explained else "no (%.1f %% left)" % (100 * result.unexplained_share)
+    return verdict + (", ambiguous" if result.ambiguous else "")
 
 
 def render_report(

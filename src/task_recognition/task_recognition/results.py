@@ -90,6 +90,10 @@ class RecognitionResult:
     segments, ``tasks`` is their union. ``at_rest``: no joint moved beyond its noise floor — no task is
     reported and nothing is left to explain (``explained`` holds, ``unexplained_share`` is 0); a recording
     cut into segments is at rest when every segment is, and a segment at rest has ``"tasks": []``.
+    ``alternatives``: other task sets (sorted names) that explain the motion to its noise floor with the same
+    task dimension as ``tasks`` — the data cannot tell them apart (joints at bounds hide what would,
+    :mod:`~task_recognition.reverse_control.identifiability`); ``ambiguous`` holds when there is one, here or
+    in a segment. An answer is ``confident`` when it is explained and not ambiguous.
     """
 
     method: Method
@@ -106,10 +110,21 @@ class RecognitionResult:
     regularisation: dict[str, Any] | None = None
     segments: list["SegmentResult"] = field(default_factory=list)
     at_rest: bool = False
+    alternatives: list[list[str]] = field(default_factory=list)
 
     @property
     def names(self) -> list[str]:
         return [task.name for task in self.tasks]
+
+    @property
+    def ambiguous(self) -> bool:
+        """Another task set explains the motion (or one of its segments) as well as ``tasks``."""
+        return bool(self.alternatives) or any(segment.result.ambiguous for segment in self.segments)
+
+    @property
+    def confident(self) -> bool:
+        """The answer is explained by the pool to its noise floor and no other set explains it as well."""
+        return self.explained and not self.ambiguous
 
     @property
     def unexplained_share(self) -> float:
@@ -126,6 +141,8 @@ class RecognitionResult:
             "at_rest": self.at_rest,
             "explained": self.explained,
             "unexplained_share": self.unexplained_share,
+            "ambiguous": self.ambiguous,
+            "alternatives": [list(names) for names in self.alternatives],
             "warnings": list(self.warnings),
             "regularisation": self.regularisation,
             "segments": [segment.to_dict() for segment in self.segments],
@@ -155,6 +172,8 @@ class SegmentResult:
             "at_rest": self.result.at_rest,
             "explained": self.result.explained,
             "unexplained_share": self.result.unexplained_share,
+            "ambiguous": self.result.ambiguous,
+            "alternatives": [list(names) for names in self.result.alternatives],
             "warnings": list(self.result.warnings),
         }
 
@@ -163,7 +182,8 @@ def merge_segments(segments: list[SegmentResult], duration_s: float, warnings: l
     """The top-level result of a recording cut into ``segments`` (CONTRACTS §1): ``tasks`` is the union of the
     segments' tasks (each as in the first segment that detected it, numbered in that order), the integrals and
     sample counts are the segments' sums, ``explained`` (``at_rest``) holds when every segment is explained (at rest), and ``warnings``
-    are the recording's own (``warnings``) plus one line counting the segments that carry warnings of their own.
+    are the recording's own (``warnings``) plus one line counting the segments that carry warnings of their own;
+    ``alternatives`` stay with their segments (the recording is ``ambiguous`` when a segment is).
     ``residual_norms`` is empty: projections are per segment."""
     if not segments:
         msg = "merge_segments: no segment"

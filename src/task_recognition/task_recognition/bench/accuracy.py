@@ -135,9 +135,11 @@ def target_errors(kind: str, truth: list[float], found: list[float]) -> tuple[fl
 def summarise(cases: list[Case], method: Method, pool: TaskPool) -> dict:
     """Accuracy figures of one method over ``cases``."""
     exact = sum(sorted(c.found[method.value].names) == sorted(c.truth) for c in cases)
-    # never confidently wrong: a wrong set must come with explained = false
-    wrong_explained = sum(sorted(c.found[method.value].names) != sorted(c.truth) and c.found[method.value].explained
-                          for c in cases)
+    # never confidently wrong: a wrong set must come with explained = false, or ambiguous (another set explains
+    # the motion as well, its alternatives listed)
+    wrong = [c.found[method.value] for c in cases if sorted(c.found[method.value].names) != sorted(c.truth)]
+    wrong_explained = sum(r.explained for r in wrong)
+    wrong_confident = sum(r.confident for r in wrong)
     # the price of that rule: a right set that comes with explained = false
     right_flagged = sum(sorted(c.found[method.value].names) == sorted(c.truth) and not c.found[method.value].explained
                         for c in cases)
@@ -174,6 +176,8 @@ def summarise(cases: list[Case], method: Method, pool: TaskPool) -> dict:
         "exact": exact,
         "exact_rate": exact / len(cases) if cases else None,
         "wrong_explained": wrong_explained,
+        "wrong_confident": wrong_confident,
+        "ambiguous": sum(c.found[method.value].ambiguous for c in cases),
         "right_flagged": right_flagged,
         "per_task": per_task,
         "gain_rel_error_pct": stats(gain_err, 100.0),
@@ -194,6 +198,7 @@ def _failure(case: Case, result: RecognitionResult) -> dict:
         "spurious": {t.name: t.share for t in result.tasks if t.name not in case.truth},
         "missed": sorted(set(case.truth) - set(result.names)),
         "explained": result.explained, "unexplained_share": result.unexplained_share,
+        "ambiguous": result.ambiguous, "alternatives": [list(names) for names in result.alternatives],
         "epsilon_share": result.epsilon / norm,
     }
 
@@ -212,14 +217,14 @@ def _format_section(section: dict) -> list[str]:
     scored = section["motions"] - len(section["excluded"])
     lines.append(f"## {section['section']} ({scored} motions)")
     if methods:
-        lines.append("| method | exact sets | wrong but explained | right but flagged | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
-        lines.append("|---|---|---|---|---|---|---|---|")
+        lines.append("| method | exact sets | wrong but explained | wrong but confident (explained, not ambiguous) | ambiguous | right but flagged | gain error median / p95 / max [%] | gains within 2 % | target pos. error median / max [mm] | target orient. error median / max [deg] |")
+        lines.append("|---|---|---|---|---|---|---|---|---|---|")
         for method, s in methods.items():
             g, p, r = s["gain_rel_error_pct"], s["target_position_error_mm"], s["target_orientation_error_deg"]
             fmt = lambda d, k: f"{d[k]:.3g}" if d.get("n") else "–"  # noqa: E731
             within = f"{100 * s['gains_within_2pct']:.1f} %" if s["gains_within_2pct"] is not None else "–"
             lines.append(
-                f"| {method} | {s['exact']}/{s['cases']} ({100 * s['exact_rate']:.1f} %) | {s['wrong_explained']} | {s.get('right_flagged', '–')} | {fmt(g, 'median')} / {fmt(g, 'p95')} / {fmt(g, 'max')} | {within} "
+                f"| {method} | {s['exact']}/{s['cases']} ({100 * s['exact_rate']:.1f} %) | {s['wrong_explained']} | {s['wrong_confident']} | {s['ambiguous']} | {s.get('right_flagged', '–')} | {fmt(g, 'median')} / {fmt(g, 'p95')} / {fmt(g, 'max')} | {within} "
                 f"| {fmt(p, 'median')} / {fmt(p, 'max')} | {fmt(r, 'median')} / {fmt(r, 'max')} |"
             )
         lines.append("")

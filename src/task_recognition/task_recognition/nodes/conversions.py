@@ -84,8 +84,9 @@ def _number(value: float | None) -> str:
 
 
 def result_flagged(result: RecognitionResult) -> bool:
-    """Whether a result must be read with care: the pool did not explain the motion, or it carries warnings."""
-    return (not result.explained) or bool(result.warnings)
+    """Whether a result must be read with care: the pool did not explain the motion, another task set explains it
+    as well (ambiguous), or it carries warnings."""
+    return (not result.confident) or bool(result.warnings)
 
 
 def result_to_diagnostics(result: RecognitionResult, stamp: Time, hardware_id: str) -> DiagnosticArray:
@@ -119,6 +120,8 @@ def result_caveat(result: RecognitionResult) -> str:
     parts = []
     if not result.explained:
         parts.append(f"motion not explained by the pool ({result.unexplained_share:.0%} left)")
+    if result.ambiguous and not any(line.startswith("ambiguous") for line in result.warnings):
+        parts.append("ambiguous: another task set explains the motion as well")
     parts += list(result.warnings)
     return "; ".join(parts)
 

@@ -19,6 +19,7 @@ from .bounds import at_bounds, bound_warning, masked_kinematics
 from .candidates import Candidates, build_candidates
 from .discretisation import control_steps, velocity_errors
 from .gaze_point import estimate_gaze_point
+from .identifiability import alternative_sets
 from .kinematics import pool_kinematics
 from .noise_floor import NoiseFloor
 from .paper import select_paper
@@ -137,6 +138,11 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     chosen, coarse_candidates, separation = select(method, coarse, pool)
     if separation is not None:
         warnings.append(separation_warning(separation))
+    alternatives: list[list[str]] = []
+    if mask is not None and method is Method.ROBUST and separation is None and chosen:  # (.identifiability)
+        chosen, coarse_candidates, alternatives = alternative_sets(coarse, pool, coarse_candidates, chosen)
+        if alternatives:
+            warnings.append(ambiguity_warning(chosen, alternatives))
     # the support and the selected tasks only, on every sample (those of the coarse pass are not computed again)
     kin = pool_kinematics(motion, pool, chosen, data, (computed, step) if step > 1 else None)
     if mask is not None:
@@ -165,7 +171,15 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         else:  # a fixed point at the floor of every sample too, with tasks fitted to what lies between: keep the first
             warnings.append(unexplained_warning(result))
     result.warnings[:0] = warnings
+    result.alternatives = alternatives
     return result
+
+
+def ambiguity_warning(chosen: list[str], alternatives: list[list[str]]) -> str:
+    """The warning of an answer that other task sets explain as well (:mod:`.identifiability`)."""
+    others = "; ".join("{" + ", ".join(names) + "}" for names in alternatives)
+    return (f"ambiguous: {others} explain{'s' if len(alternatives) == 1 else ''} the motion as well as the tasks reported "
+            f"({{{', '.join(sorted(chosen))}}}); the joints at bounds hide what would tell them apart")
 
 
 def at_rest_result(method: Method, motion: Motion, epsilon: float | None) -> RecognitionResult:

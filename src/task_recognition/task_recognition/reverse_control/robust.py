@@ -42,9 +42,12 @@ def select_robust(
     return separation.names, separation.candidates, separation
 
 
-def fixed_point(problem: SelectionProblem, pool: TaskPool, candidates: Candidates) -> tuple[list[str], Candidates]:
-    """Forward selection, then pruning and substitution, repeated to a fixed point (or a cycle)."""
-    chosen: list[str] = []
+def fixed_point(
+    problem: SelectionProblem, pool: TaskPool, candidates: Candidates, start: list[str] | None = None
+) -> tuple[list[str], Candidates]:
+    """Forward selection (from the tasks ``start``, default none), then pruning and substitution, repeated to a
+    fixed point (or a cycle)."""
+    chosen: list[str] = list(start or [])
     seen: set[frozenset[str]] = set()
     settled: tuple[Candidates, list[str]] | None = None  # what the last pruning step found nothing to do on
     while True:
