@@ -9,8 +9,8 @@ bounded for most of the motion, the masked rows of two different sets can span t
 the greedy order alone decided which one was reported — "explained", and wrong.
 
 :func:`alternative_sets` tests this on motions with bounds: for each selected task, the selection is run again
-without it (forward from the other selected tasks, then backward pruning, to a fixed point; the pool minus that
-task). A set so found that explains the motion to its noise floor shows that the motion does not need that
+without it (the pool minus that task; forward from the other selected tasks and, when that reaches the floor,
+backward pruning and substitution to a fixed point). A set so found that explains the motion to its noise floor shows that the motion does not need that
 task — the task is not identifiable from the masked data (truth, :func:`sot_sim.pink_random.pink_truth`, calls
 a task identifiable when the motion changes without it). Such a set is another explanation unless it merely
 contains the reported one (each reported task in it, or subsumed by one of its tasks: ``left_screw`` for
@@ -30,7 +30,7 @@ from __future__ import annotations
 from ..pool import TaskPool
 from .candidates import Candidates
 from .problem import SelectionProblem
-from .robust import fixed_point
+from .robust import fixed_point, forward
 
 def alternative_sets(
     problem: SelectionProblem, pool: TaskPool, candidates: Candidates, chosen: list[str]
@@ -42,11 +42,13 @@ def alternative_sets(
     for name in chosen:
         others = Candidates({n: c for n, c in candidates.tasks.items() if n != name},
                             {n: p for n, p in candidates.gaze_points.items() if n != name})
-        alt, alt_candidates = fixed_point(problem, pool, others, [n for n in chosen if n != name])
-        if not alt or set(alt) in [set(names) for names, _ in found]:
-            continue
+        alt_candidates, alt = forward(problem, others, [n for n in chosen if n != name])
         space = problem.space_of(alt_candidates, alt)
-        if space.residual_norm() <= problem.noise.epsilon(space):
+        if not alt or space.residual_norm() > problem.noise.epsilon(space):
+            continue  # the motion needs ``name`` (the common case: pruning, which costs more, only when it does not)
+        alt, alt_candidates = fixed_point(problem, pool, alt_candidates, alt)
+        space = problem.space_of(alt_candidates, alt)
+        if alt and set(alt) not in [set(names) for names, _ in found] and space.residual_norm() <= problem.noise.epsilon(space):
             found.append((alt, alt_candidates))
     best, best_candidates = min(found, key=lambda entry: entry[1].dims(entry[0]))  # the first among equals
     if best is not chosen:
