@@ -44,3 +44,17 @@ def test_an_identifiable_set_under_bounds_stays_confident(pool: TaskPool):
     result = recognize(motion.trajectory, pool)
     assert sorted(result.names) == sorted(motion.truth)
     assert result.confident and result.alternatives == [] and result.to_dict()["ambiguous"] is False
+
+
+def test_a_recording_is_ambiguous_when_one_of_its_segments_is():
+    """Alternatives stay with their segment; the recording's result is ambiguous (not confident) through it, and
+    each segment's JSON says whether it is ambiguous."""
+    from task_recognition.results import Method, RecognitionResult, SegmentResult, merge_segments
+
+    def part(alternatives):
+        return RecognitionResult(Method.ROBUST, [], 1.0, [], 0.0, 1e-6, 10, 0.05, alternatives=alternatives)
+
+    merged = merge_segments([SegmentResult(0.0, 0.05, part([])), SegmentResult(0.05, 0.1, part([["com"]]))], 0.1)
+    doc = merged.to_dict()
+    assert merged.explained and merged.ambiguous and not merged.confident and doc["alternatives"] == []
+    assert [s["ambiguous"] for s in doc["segments"]] == [False, True] and doc["segments"][1]["alternatives"] == [["com"]]
