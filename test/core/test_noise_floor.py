@@ -191,14 +191,29 @@ def test_exact_data_with_kinks_on_four_fifths_of_the_samples_are_exact():
     assert np.min(estimate_position_noise(noisy).quiet_sigma) > 10 * NOISELESS_SIGMA_RAD
 
 
-def test_pink_motion_with_bounds_changing_at_most_steps_is_analysed_as_exact(pool: TaskPool):
-    """Tuning seed 0, pink+limits motion 35: bounds take and release hold at most control steps (kinks on more than
-    three quarters of some coordinates' samples). It was read as noisy, smoothed — joints past their limits,
-    speeds at twice pink's velocity bound — and not explained; as exact data (forward differences) no speed is
-    above the bound."""
+def test_exact_data_with_kinks_at_every_step_along_few_directions_are_exact():
+    """Kinks at every sample of every coordinate, along two directions (two joints chattering between their bounds
+    and the controller's response to them): the residual of the noise fit is of rank two, the data are exact;
+    white noise of 1e-5 rad on the same coordinates is not."""
+    t = np.arange(300) * 0.005
+    xi = np.outer(np.sin(t), np.linspace(0.1, 1.0, 8))
+    first = np.cumsum(0.2 * (-1.0) ** np.arange(300)) * 0.005
+    second = np.cumsum(0.1 * np.where(np.arange(300) % 3 == 0, 2.0, -1.0)) * 0.005
+    xi += np.outer(first, [0.0, 1.0, 0.5, -0.2, 0.0, 0.1, 0.0, 0.3]) + np.outer(second, [1.0, 0.0, 0.0, 0.4, 0.2, 0.0, -0.3, 0.0])
+    assert np.max(estimate_position_noise(xi).quiet_sigma) < NOISELESS_SIGMA_RAD
+    noisy = xi + np.random.default_rng(1).normal(scale=1e-5, size=xi.shape)
+    assert np.min(estimate_position_noise(noisy).quiet_sigma) > 10 * NOISELESS_SIGMA_RAD
+
+
+@pytest.mark.parametrize("index", [35, 29])
+def test_pink_motion_with_bounds_changing_at_most_steps_is_analysed_as_exact(pool: TaskPool, index: int):
+    """Tuning seed 0, pink+limits motions 35 and 29: bounds take and release hold at most control steps (kinks on
+    more than three quarters, and all but 0.3 %, of some coordinates' samples). They were read as noisy, smoothed
+    — joints past their limits, speeds at twice pink's velocity bound — and not explained; as exact data
+    (forward differences) no speed is above the bound."""
     from task_recognition.bench.controller_families import VELOCITY_LIMIT_SCALE
 
-    bench = _bench_motion(pool, "pink+limits", 35)
+    bench = _bench_motion(pool, "pink+limits", index)
     motion = prepare_motion(bench.trajectory, pool.robot, pool.support.frame_id)
     assert not motion.smoothed
     robot = pool.robot

@@ -30,6 +30,7 @@ PERCENTILE_OF_ABS_NORMAL = 0.12566  # ... that percentile of |x| for x ~ N(0, 1)
 GRID_TOLERANCE = 1e-6  # relative to the count: position steps this close to whole counts are on the grid
 MIN_GRID_STEPS = 3  # a grid is only read from a joint that changed count at least this often
 MIN_QUANTUM_RAD = 1e-9  # a smaller "count" is round-off (an encoder of 2^32 counts/rev has 1.5e-9 rad)
+RANK_WINDOW = 40  # samples of the windows in which the exactness test reads the residual's rank (:func:`_low_rank_sigma`)
 NOISE_WINDOW = 11  # samples of the local polynomial fit used to estimate the position noise
 NOISE_ORDER = 5  # its order: a cubic reads the curvature of short exact motions (33–140 samples) as noise
 SMOOTHING_WINDOWS_S = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)  # candidate Savitzky–Golay windows [s]
@@ -131,8 +132,33 @@ def estimate_position_noise(xi: np.ndarray) -> PositionNoise:
     mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     sigma = 1.4826 * mad / np.sqrt(1.0 - h0)
     quiet = np.percentile(np.abs(residual), QUIET_PERCENTILE, axis=0) / (PERCENTILE_OF_ABS_NORMAL * np.sqrt(1.0 - h0))
+    quiet = np.minimum(quiet, _low_rank_sigma(residual) / np.sqrt(1.0 - h0))
     cov = residual.T @ residual / (residual.shape[0] * (1.0 - h0))
     return PositionNoise(sigma, cov, quiet)
+
+
+def _low_rank_sigma(residual: np.ndarray) -> np.ndarray:
+    """(n,) the RMS of each coordinate of ``residual`` (T, n) outside, window by window (:data:`RANK_WINDOW`
+    samples), the residual's top ⌊n/2⌋ singular directions, scaled by n / (n − ⌊n/2⌋).
+
+    White noise spreads over every direction (the mocap bags: the 20th of 36 singular values is ~0.1 of the
+    first in every window), so this reads ≈ σ √(1 − h₀) as the percentile does. The residual of exact data with a
+    kink at nearly every step is a sum of the fit's response to velocity jumps along few directions — those of
+    the joints whose bounds take and release hold, and the QP's response to them — so it is of low rank in a
+    short window (pink+limits, seed 0, motion 029: kinks on all but 0.3 % of some coordinates' samples, the
+    20th singular value ≤ 3e-6 of the first), and this reads round-off."""
+    t, n = residual.shape
+    keep = n // 2
+    if keep == 0 or t < 2:
+        return np.full(n, np.inf)
+    energy = np.zeros(n)
+    for start in range(0, t, RANK_WINDOW):
+        block = residual[start : start + RANK_WINDOW] if t - start >= 2 * RANK_WINDOW else residual[start:]
+        u, s, vt = np.linalg.svd(block, full_matrices=False)
+        energy += np.sum((block - (u[:, :keep] * s[:keep]) @ vt[:keep]) ** 2, axis=0)
+        if block.shape[0] != RANK_WINDOW:
+            break
+    return np.sqrt(energy / t * n / (n - keep))
 
 
 def at_rest(xi: np.ndarray, sigma: np.ndarray, mask: np.ndarray) -> bool:
