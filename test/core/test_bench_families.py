@@ -89,7 +89,7 @@ def test_report_lists_excluded_motions_and_scores_only_the_others(pool):
     text = format_report({"sections": sections, "elapsed_s": 1.0})
     assert "## f motions (2 motions)" in text
     assert "excluded from scoring: 1 of 3 motions (fell: m1)" in text
-    assert "| robust | 1/2 (50.0 %) | 1 | 0 |" in text  # m2 is wrong and reported explained, no right set flagged
+    assert "| robust | 1/2 (50.0 %) | 1 | 1 | 0 | 0 |" in text  # m2 wrong, explained, confident; no right set flagged
     assert "| robust | 1/1 (100.0 %) |" in text  # its switch is found
 
 
