@@ -36,7 +36,7 @@ def select_robust(
     """
     chosen, candidates = fixed_point(problem, pool, candidates)
     space = problem.space_of(candidates, chosen)
-    if not chosen or problem.floor_residual(space) <= problem.noise.epsilon(space):  # the servo lag left out
+    if not chosen or space.residual_norm() <= problem.noise.epsilon(space):
         return chosen, candidates, None
     separation = select_by_separation(problem, pool, candidates, chosen)
     return separation.names, separation.candidates, separation
