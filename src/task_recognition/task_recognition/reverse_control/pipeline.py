@@ -158,21 +158,37 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates if options.candidate_fits else None)
     if method is Method.ROBUST and separation is None and chosen and not result.explained:
         # the selection's samples were explained to their floor, every sample is not: select on every sample
-        every_kin = pool_kinematics(motion, pool, data=data)
-        if mask is not None:
-            every_kin = masked_kinematics(every_kin, mask)
-        every = SelectionProblem(motion, every_kin, options.epsilon, reg, errors)
-        again, every_candidates, separation = select(method, every, pool)
-        if separation is not None:  # chosen by separation on every sample, and flagged
-            chosen = again
-            warnings.append(separation_warning(separation))
-            result = report(method, pool, every, every_candidates, chosen, every,
-                            every_candidates if options.candidate_fits else None)
-        else:  # a fixed point at the floor of every sample too, with tasks fitted to what lies between: keep the first
-            warnings.append(unexplained_warning(result))
+        result = _selected_on_every_sample(result, full, pool, options, mask, data, warnings)
     result.warnings[:0] = warnings
     result.alternatives = alternatives
     return result
+
+
+def _selected_on_every_sample(
+    result: RecognitionResult,
+    full: SelectionProblem,
+    pool: TaskPool,
+    options: RecognitionOptions,
+    mask: np.ndarray | None,
+    data,
+    warnings: list[str],
+) -> RecognitionResult:
+    """The robust selection run again on every sample of ``full`` (the whole pool's kinematics) for a set that
+    explained the selection's samples but not every sample: where it ends in separation, that set (its warning
+    added to ``warnings``); where it reaches the floor only with tasks fitted to what lies between the selection
+    samples, ``result`` kept, with the unexplained warning."""
+    method = Method.ROBUST
+    every_kin = pool_kinematics(full.motion, pool, data=data)
+    if mask is not None:
+        every_kin = masked_kinematics(every_kin, mask)
+    every = SelectionProblem(full.motion, every_kin, options.epsilon, full.regularisation, full.noise.errors)
+    chosen, every_candidates, separation = select(method, every, pool)
+    if separation is None:  # a fixed point at the floor of every sample too: keep the first set
+        warnings.append(unexplained_warning(result))
+        return result
+    warnings.append(separation_warning(separation))  # chosen by separation on every sample, and flagged
+    return report(method, pool, every, every_candidates, chosen, every,
+                  every_candidates if options.candidate_fits else None)
 
 
 def ambiguity_warning(chosen: list[str], alternatives: list[list[str]]) -> str:
