@@ -259,3 +259,6 @@ def test_a_task_missed_below_the_noise_floor_of_mocap_data_is_not_reported_expla
     result = recognize(motion.trajectory, pool)
     assert set(result.names) < set(motion.truth)
     assert not result.explained
+    # below ε on every sample: not a set explained between the selection samples only (no re-selection, no such warning)
+    assert result.final_residual <= result.epsilon
+    assert not any("between the selection samples" in w for w in result.warnings), result.warnings

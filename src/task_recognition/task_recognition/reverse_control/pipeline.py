@@ -156,8 +156,10 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
             return recognize_stacks(trajectory, pool, options, motion.times_s[indices] + options.skip_ms / 1000.0, warnings)
     full = SelectionProblem(motion, kin, options.epsilon, reg, errors, shares_rows_with=local)
     result = report(method, pool, full, candidates, chosen, coarse, coarse_candidates if options.candidate_fits else None)
-    if method is Method.ROBUST and separation is None and chosen and not result.explained:
-        # the selection's samples were explained to their floor, every sample is not: select on every sample
+    if method is Method.ROBUST and separation is None and chosen and result.final_residual > result.epsilon:
+        # the selection's samples were explained to their floor (ε, its stopping rule), every sample is not: select
+        # on every sample. Not on the verdict alone: on noisy data a residual below ε but above the verdict's
+        # tolerance (NoiseFloor.explains) stops any selection at the same set; it is flagged, not re-selected
         result = _selected_on_every_sample(result, full, pool, options, mask, data, warnings)
     result.warnings[:0] = warnings
     result.alternatives = alternatives
