@@ -10,8 +10,8 @@ the greedy order alone decided which one was reported — "explained", and wrong
 
 :func:`alternative_sets` tests this on motions with bounds: for each selected task, the selection is run again
 without it (the pool minus that task; forward from the other selected tasks and, when that reaches the floor,
-backward pruning and substitution to a fixed point). A set so found that explains the motion to its noise floor shows that the motion does not need that
-task — the task is not identifiable from the masked data (truth, :func:`sot_sim.pink_random.pink_truth`, calls
+backward pruning and substitution to a fixed point). A set so found that explains the motion to its noise floor
+shows that the motion does not need that task — the task is not identifiable from the masked data (truth, :func:`sot_sim.pink_random.pink_truth`, calls
 a task identifiable when the motion changes without it). Such a set is another explanation unless it merely
 contains the reported one (each reported task in it, or subsumed by one of its tasks: ``left_screw`` for
 ``left_grab`` always explains as well). Among the sets that explain the motion, the one reported is the smallest
@@ -31,6 +31,7 @@ from ..pool import TaskPool
 from .candidates import Candidates
 from .problem import SelectionProblem
 from .robust import fixed_point, forward
+
 
 def alternative_sets(
     problem: SelectionProblem, pool: TaskPool, candidates: Candidates, chosen: list[str]
