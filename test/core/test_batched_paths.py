@@ -2,7 +2,7 @@
 the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit),
 row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), and each
 "set without one block" read from the set's one factorisation (to round-off), whose triangular inverse is
-built by halves (to round-off)."""
+LAPACK's (to round-off)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from task_recognition.reverse_control.factorisation import (
-    TRIANGULAR_LEAF,
     RowFactorisation,
     fit_columns,
     lower_triangular_inverse,
@@ -74,12 +73,12 @@ def test_residual_and_error_fields_without_each_block_equal_those_of_row_spaces_
         np.testing.assert_allclose(outside[i - 1], expected, rtol=1e-9)
 
 
-def test_triangular_inverse_by_halves_is_the_inverse_and_lower_triangular() -> None:
-    """For sizes below, at and well above the leaf (several levels of halves, odd splits): L⁻¹ L = I to round-off,
+def test_triangular_inverse_is_the_inverse_and_lower_triangular() -> None:
+    """For small and large sizes, even and odd: L⁻¹ L = I to round-off,
     exact zeros above the diagonal, and the LU inverse's values to round-off (Cholesky factors of unit-row Gram
     matrices, as the factorisation makes them)."""
     rng = np.random.default_rng(RNG_SEED)
-    for m in (5, TRIANGULAR_LEAF, TRIANGULAR_LEAF + 1, 33, 61):
+    for m in (1, 5, 12, 13, 33, 61):
         rows = rng.normal(size=(7, m, m + 8))
         rows /= np.linalg.norm(rows, axis=2, keepdims=True)
         lower = np.linalg.cholesky(rows @ np.swapaxes(rows, 1, 2))

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dtrtri
 
 from .row_space import RANK_TOLERANCE, regularised_residuals, weighted_moments
 
@@ -36,22 +37,18 @@ def _cholesky(gram: np.ndarray) -> np.ndarray:
     return chol
 
 
-TRIANGULAR_LEAF = 12  # lower_triangular_inverse inverts blocks up to this size by LU (np.linalg.inv)
-
-
 def lower_triangular_inverse(lower: np.ndarray) -> np.ndarray:
-    """L⁻¹ of lower-triangular matrices L (T, m, m), by halves: [[A, 0], [B, C]]⁻¹ = [[A⁻¹, 0], [−C⁻¹ B A⁻¹, C⁻¹]],
-    down to blocks of :data:`TRIANGULAR_LEAF` (≈ m³/3 flops instead of the ≈ 8m³/3 of an LU inverse of the
-    whole: batched LAPACK has no triangular inverse). Exactly lower-triangular, equal to the LU inverse to
-    round-off."""
-    m = lower.shape[1]
-    if m <= TRIANGULAR_LEAF:
-        return np.tril(np.linalg.inv(lower))
-    h = m // 2
-    top, bottom = lower_triangular_inverse(lower[:, :h, :h]), lower_triangular_inverse(lower[:, h:, h:])
-    out = np.zeros_like(lower)
-    out[:, :h, :h], out[:, h:, h:] = top, bottom
-    out[:, h:, :h] = -(bottom @ (lower[:, h:, :h] @ top))
+    """L⁻¹ of lower-triangular matrices L (T, m, m): LAPACK's triangular inverse ``dtrtri`` (≈ m³/3 flops, against
+    the ≈ 8m³/3 of an LU inverse; numpy's batched linear algebra has no triangular inverse), sample by sample.
+    Each Lᵀ is handed over as the upper-triangular matrix it is, in the column-major order LAPACK reads, so no
+    copy is made on the way in; the result is exactly lower-triangular (the Cholesky factor's zeros above the
+    diagonal are kept) and equal to the LU inverse to round-off. ``LinAlgError`` for a zero on the diagonal."""
+    out = np.empty_like(lower)
+    for k, upper in enumerate(np.swapaxes(lower, 1, 2)):  # Lᵀ (F-ordered views of the C-ordered L)
+        inverse, info = dtrtri(upper, lower=0)  # (Lᵀ)⁻¹ = (L⁻¹)ᵀ
+        if info:
+            raise np.linalg.LinAlgError(f"triangular factor singular at sample {k}")
+        out[k] = inverse.T
     return out
 
 
