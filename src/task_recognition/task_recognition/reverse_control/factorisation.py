@@ -124,9 +124,16 @@ def unique_contributions(
     upper: np.ndarray | None = None,
 ) -> list[float]:
     """For each block of ``rows`` after the first: how much ∫‖P (q̇ − D c)‖² dt rises when only that block is
-    removed (the moments of :func:`_moments_without_each` for the columns [q̇ D]).
+    removed (the moments of :func:`moments_without_each` for the columns [q̇ D]).
     """
-    values = regularised_residuals(_moments_without_each(rows, _columns(velocities, regressors), weights), upper)[0]
+    return contributions_from(moments_without_each(rows, _columns(velocities, regressors), weights), upper)
+
+
+def contributions_from(moments: np.ndarray, upper: np.ndarray | None = None) -> list[float]:
+    """:func:`unique_contributions` from the :func:`moments_without_each` (1 + n, c', c') of columns [q̇ D …] whose
+    first 1 + m are the motion and the m regressors ``upper`` bounds (any columns after them are left out)."""
+    c = 1 + (0 if upper is None else len(upper))
+    values = regularised_residuals(np.ascontiguousarray(moments[:, :c, :c]), upper)[0]
     return (values[1:] - values[0]).tolist()
 
 
@@ -137,13 +144,18 @@ def residuals_without_each(rows: "RowFactorisation", columns: np.ndarray, weight
     ``columns`` (:func:`fit_columns`), Σ_t w_t ‖P' e_t‖² (n, K) — what :meth:`NoiseFloor.outside` gives on the
     row space of the set without that block. From the one factorisation, as :func:`unique_contributions` (the
     error fields are columns of the moments too); ``upper`` bounds the regressors' coefficients."""
+    return residuals_from(moments_without_each(rows, columns, weights), upper)
+
+
+def residuals_from(moments: np.ndarray, upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`residuals_without_each` from the :func:`moments_without_each` of the columns (:func:`fit_columns`)."""
     c = 1 + (0 if upper is None else len(upper))
-    moments = _moments_without_each(rows, columns, weights)[1:]
-    values = regularised_residuals(np.ascontiguousarray(moments[:, :c, :c]), upper)[0]
-    return values, np.diagonal(moments[:, c:, c:], axis1=1, axis2=2)
+    without = moments[1:]
+    values = regularised_residuals(np.ascontiguousarray(without[:, :c, :c]), upper)[0]
+    return values, np.diagonal(without[:, c:, c:], axis1=1, axis2=2)
 
 
-def _moments_without_each(rows: "RowFactorisation", columns: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def moments_without_each(rows: "RowFactorisation", columns: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Σ_t w_t (P C)ᵀ (P C) for the columns C (T, nv, c): with P the projector of all the blocks of ``rows``,
     then of all but each block after the first (1 + n, c, c).
 

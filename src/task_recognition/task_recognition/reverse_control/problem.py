@@ -14,11 +14,12 @@ from .regularisation import RegularisationColumns
 from .factorisation import (
     RowFactorisation,
     StackFit,
+    contributions_from,
     fit_columns,
-    residuals_without_each,
+    moments_without_each,
+    residuals_from,
     sample_contributions,
     stack_fit,
-    unique_contributions,
 )
 from .row_space import RowSpace
 
@@ -47,6 +48,7 @@ class SelectionProblem:
         self.noise = NoiseFloor.of(motion, epsilon, velocity_errors)
         self._base: RowSpace | None = None
         self._spaces: dict[tuple[Candidate, ...], RowSpace] = {}
+        self._without_each: dict[tuple[Candidate, ...], np.ndarray] = {}  # (:meth:`_moments_without_each`)
         # factorisations of the support and candidate rows (None: dependent rows), shared by the problems of one
         # motion and kinematics (``shares_rows_with``): they do not depend on the columns or the noise floor
         self._rows: dict[tuple[Candidate, ...], RowFactorisation | None] = (
@@ -88,30 +90,43 @@ class SelectionProblem:
 
     def unique_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, float]:
         """For each task of ``names``: R(names without it) − R(names), the motion only it explains
-        (:func:`factorisation.unique_contributions`; by one row space per removal if the rows are dependent)."""
-        rows = self.rows_of(candidates, names)
-        if rows is None:
+        (:func:`factorisation.contributions_from`; by one row space per removal if the rows are dependent)."""
+        moments = self._moments_without_each(candidates, names)
+        if moments is None:
             current = self.space_of(candidates, names).residual_norm()
             return {n: self.space_of(candidates, [m for m in names if m != n]).residual_norm() - current for n in names}
         reg = self.regularisation
-        regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
-        return dict(zip(names, unique_contributions(rows, self.motion.velocities, self.weights, regressors, upper)))
+        return dict(zip(names, contributions_from(moments, None if reg is None else reg.upper)))
 
     def floors_without_each(self, candidates: Candidates, names: list[str]) -> dict[str, tuple[float, float]] | None:
         """For each task of ``names``: the residual ∫‖P q̇‖² dt of the set without it and that set's noise floor
         ε (:meth:`NoiseFloor.epsilon`), from the one factorisation of ``names``
-        (:func:`factorisation.residuals_without_each`) instead of one row space per removal. None when the rows are
+        (:func:`factorisation.residuals_from`) instead of one row space per removal. None when the rows are
         dependent, or for data with velocity noise (whose floor needs each set's own projector)."""
-        rows = self.rows_of(candidates, names)
-        if rows is None or self.motion.velocity_noise_cov.any():
+        if self.motion.velocity_noise_cov.any():
             return None
-        reg, errors = self.regularisation, self.noise.errors
-        regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
-        columns = fit_columns(self.motion.velocities, regressors, None if errors is None else errors.fields)
-        residuals, outside = residuals_without_each(rows, columns, self.weights, upper)
-        noise = self.noise
+        moments = self._moments_without_each(candidates, names)
+        if moments is None:
+            return None
+        reg, noise = self.regularisation, self.noise
+        residuals, outside = residuals_from(moments, None if reg is None else reg.upper)
         return {n: (float(r), noise.epsilon_of_noise(0.0, noise.errors_beyond_noise(o, 0.0)))
                 for n, r, o in zip(names, residuals, outside)}
+
+    def _moments_without_each(self, candidates: Candidates, names: list[str]) -> np.ndarray | None:
+        """:func:`factorisation.moments_without_each` of the columns [q̇ D e₁ … e_K] (:func:`fit_columns`: the
+        motion, the regressors, the velocity-error fields) for the set ``names``, None if its rows are dependent
+        (memoised: the unique contributions read its [q̇ D] block, the floors without each task all of it)."""
+        key = tuple(candidates[n] for n in names)
+        if key not in self._without_each:
+            rows = self.rows_of(candidates, names)
+            if rows is None:
+                return None
+            reg, errors = self.regularisation, self.noise.errors
+            columns = fit_columns(self.motion.velocities, None if reg is None else reg.columns,
+                                  None if errors is None else errors.fields)
+            self._without_each[key] = moments_without_each(rows, columns, self.weights)
+        return self._without_each[key]
 
     def sample_contributions(self, candidates: Candidates, names: list[str]) -> dict[str, np.ndarray]:
         """For each task of ``names``, at every sample: ‖P_{names without it} q̇‖² − ‖P_names q̇‖² (T,), the motion
