@@ -109,6 +109,10 @@ class RowSpace:
         self.weights = weights
         self.upper = upper
         self.basis = np.zeros((velocities.shape[0], velocities.shape[1], 0))
+        # what :meth:`reductions` computed per Jacobian, and the step from the row space this one extends
+        self._parent: RowSpace | None = None
+        self._directions = self._coords = None
+        self._kept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         extra = np.zeros(velocities.shape + (0,)) if regressors is None else regressors
         self._set_columns(np.concatenate([velocities[:, :, None], extra], axis=2))
 
@@ -152,14 +156,38 @@ class RowSpace:
 
         With W = (I − QQᵀ) Jᵀ and a column x ⊥ Q: Wᵀ x = J x and WᵀW = J Jᵀ − (JQ)(JQ)ᵀ, so the moments the new
         rows explain, (J x)ᵀ (WᵀW)⁺ (J y), need no explicit W. Directions already in the row space have
-        (J x)·v = 0, so a Tikhonov term at the rank tolerance replaces the pseudo-inverse.
+        (J x)·v = 0, so a Tikhonov term at the rank tolerance replaces the pseudo-inverse. J P Jᵀ and J P [q̇ D]
+        are kept for the next row space of the chain (:meth:`_projections`).
         """
         moments = np.empty((len(jacobians),) + self.moments.shape)
         by_size: dict[int, list[int]] = {}
         for i, jacobian in enumerate(jacobians):  # Jacobians of one task dimension are handled together
             by_size.setdefault(jacobian.shape[1], []).append(i)
         for k, indices in by_size.items():
-            jac = np.stack([jacobians[i] for i in indices])  # (n, T, k, nv)
+            gram, a, scale = self._projections([jacobians[i] for i in indices])
+            gram = gram + (RANK_TOLERANCE * np.maximum(scale, 1e-300))[:, :, None, None] * np.eye(k)
+            coords = np.linalg.solve(gram, a)
+            c = a.shape[3]
+            weighted = (a * self.weights[None, :, None, None]).reshape(len(indices), -1, c)
+            moments[indices] = self.moments - np.swapaxes(weighted, 1, 2) @ coords.reshape(len(indices), -1, c)
+        return self.residual_norm() - regularised_residuals(moments, self.upper)[0]
+
+    def _projections(self, jacobians: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For n Jacobians J (T, k, nv) of one size: J P Jᵀ (n, T, k, k), J P [q̇ D] = J ``columns`` (n, T, k, 1+m)
+        and tr J Jᵀ (n, T), kept per Jacobian (identity). A Jacobian the row space this one was extended from
+        kept is downdated by the directions D it added: J P' Jᵀ = J P Jᵀ − (J D)(J D)ᵀ and J P' x = J P x −
+        (J D)(Dᵀ x) (P' = P − D Dᵀ; the same values to round-off, at a cost in the k new directions instead of
+        the r of the whole basis); the others are computed from the basis."""
+        parent = self._parent
+        known = parent is not None and all(id(j) in parent._kept for j in jacobians)
+        jac = np.stack(jacobians)  # (n, T, k, nv)
+        if known:
+            kept = [parent._kept[id(j)] for j in jacobians]
+            jd = jac @ self._directions  # (n, T, k, kd)
+            gram = np.stack([g for _, g, _, _ in kept]) - jd @ np.swapaxes(jd, 2, 3)
+            a = np.stack([x for _, _, x, _ in kept]) - jd @ self._coords
+            scale = np.stack([t for _, _, _, t in kept])
+        else:
             a = jac @ self.columns  # (n, T, k, 1+m)
             jjt = jac @ np.swapaxes(jac, 2, 3)  # (n, T, k, k)
             gram = jjt
@@ -167,12 +195,9 @@ class RowSpace:
                 jq = jac @ self.basis  # (n, T, k, r)
                 gram = gram - jq @ np.swapaxes(jq, 2, 3)
             scale = np.trace(jjt, axis1=2, axis2=3)  # (n, T)
-            gram = gram + (RANK_TOLERANCE * np.maximum(scale, 1e-300))[:, :, None, None] * np.eye(k)
-            coords = np.linalg.solve(gram, a)
-            c = a.shape[3]
-            weighted = (a * self.weights[None, :, None, None]).reshape(len(indices), -1, c)
-            moments[indices] = self.moments - np.swapaxes(weighted, 1, 2) @ coords.reshape(len(indices), -1, c)
-        return self.residual_norm() - regularised_residuals(moments, self.upper)[0]
+        for i, j in enumerate(jacobians):  # the Jacobian itself is kept too: its id is not reused while it lives
+            self._kept[id(j)] = (j, gram[i], a[i], scale[i])
+        return gram, a, scale
 
     def added(self, jacobian: np.ndarray) -> "RowSpace":
         """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
@@ -196,6 +221,7 @@ class RowSpace:
         out.basis = np.concatenate([self.basis, directions], axis=2)
         coords = np.swapaxes(directions, 1, 2) @ self.columns  # (T, k, 1+m)
         out._set_columns(self.columns - directions @ coords)
+        out._parent, out._directions, out._coords, out._kept = self, directions, coords, {}
         return out
 
 
