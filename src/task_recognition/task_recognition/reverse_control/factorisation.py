@@ -102,7 +102,8 @@ def stack_fit(
     c = 1 + (0 if regressors is None else regressors.shape[2])
     every = fit_columns(velocities, regressors, errors)
     y = rows.chol_inverse @ (rows.rows @ every)  # (T, m, c + K)
-    explained = np.cumsum(np.einsum("t,tmi,tmj->mij", weights, y, y), axis=0)  # (m, c + K, c + K)
+    per_row = np.transpose(y * weights[:, None, None], (1, 2, 0)) @ np.swapaxes(y, 0, 1)  # Σ_t w_t yᵢ yᵢᵀ per row i
+    explained = np.cumsum(per_row, axis=0)  # (m, c + K, c + K)
     total = weighted_moments(weights, every, every)
     ends = np.cumsum(rows.sizes) - 1
     left = total - explained[-1]

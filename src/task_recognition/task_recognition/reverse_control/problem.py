@@ -168,6 +168,6 @@ class SelectionProblem:
         errors = self.noise.errors
         x = self.motion.velocities
         every = x[None] if errors is None else np.concatenate([x[None], errors.fields], axis=0)  # (1+K, T, nv)
-        inside = np.einsum("tmn,ktn->ktm", rows.chol_inverse @ rows.rows, every)  # L⁻¹ J x: ‖P x‖² = ‖x‖² − ‖L⁻¹ J x‖²
-        left = self.weights * (np.sum(every**2, axis=2) - np.sum(inside**2, axis=2))  # (1+K, T)
+        inside = rows.chol_inverse @ (rows.rows @ np.transpose(every, (1, 2, 0)))  # L⁻¹ J x (T, m, 1+K)
+        left = self.weights * (np.sum(every**2, axis=2) - np.sum(inside**2, axis=1).T)  # ‖P x‖² = ‖x‖² − ‖L⁻¹ J x‖²
         return left[0], left[1:]
