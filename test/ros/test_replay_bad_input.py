@@ -77,18 +77,33 @@ def test_replay_waits_for_the_recognizer_not_for_any_subscriber(ros_env: dict, t
 
 
 def test_paper_mocap_bags_do_not_wait_for_a_ground_truth_subscriber(ros_env: dict, tmp_path: Path) -> None:
-    """bags/paper_mocap carry /ground_truth/joint_states: replay waits only on /joint_states."""
+    """bags/paper_mocap carry /ground_truth/joint_states: replay waits only on /joint_states, and the listener
+    gets every one of the bag's 601 joint states, in order.
+
+    The replay exits once the listener's reader has acknowledged every message (it is then in the reader's
+    history, depth 1000), not once the listener's callbacks have run: at rate 10 the bag is played in 0.6 s
+    (1000 messages/s), and on a loaded machine this process takes the messages out of its history more slowly
+    than that (110–186 of 601 taken when the replay exited, at load 15–20). So the listener keeps spinning
+    after the exit until it has taken all of them."""
     from sensor_msgs.msg import JointState
 
+    from task_recognition.bag import open_bag
     from task_recognition.nodes.qos import STREAM_QOS
 
+    bag = REPO_ROOT / "bags/paper_mocap/motion_2a"
+    with open_bag(bag) as reader:
+        expected = next(info.count for info in reader.topics() if info.name == "/joint_states")
     with listener(ros_env) as ros:
         ros.subscribe(JointState, "/joint_states", STREAM_QOS)
         replay = start_node(REPLAY, ros_env, tmp_path / "replay.log",
-                            args=[str(REPO_ROOT / "bags/paper_mocap/motion_2a"), "--rate", "10",
-                                  "--wait-node", "test_listener", "--wait-timeout", "20"])
+                            args=[str(bag), "--rate", "10", "--wait-node", "test_listener", "--wait-timeout", "20"])
         with nodes(replay):
-            assert ros.spin_until(lambda: replay.poll() is not None, 15.0), (tmp_path / "replay.log").read_text()
+            assert ros.spin_until(lambda: replay.poll() is not None, 30.0), (tmp_path / "replay.log").read_text()
+        taken_at_exit = len(ros.messages["/joint_states"])
+        ros.spin_until(lambda: len(ros.messages["/joint_states"]) >= expected, 30.0)
         log = (tmp_path / "replay.log").read_text()
         assert replay.returncode == 0 and "playing anyway" not in log, log
-        assert len(ros.messages["/joint_states"]) == 601
+        stamps = ros.stamps_ns("/joint_states")
+        assert len(stamps) == expected == 601, (f"{len(stamps)} of {expected} joint states ({taken_at_exit} taken "
+                                                f"when the replay exited)\n{log}")
+        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
