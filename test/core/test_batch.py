@@ -141,6 +141,24 @@ def test_bags_are_found_in_trees_and_bad_paths_are_one_line_errors(bags, tmp_pat
         batch.main([str(bags), "--out", str(tmp_path / "other.csv"), "--quiet"])
 
 
+def test_the_local_workers_forkserver_starts_before_batch_imports_numpy_yaml_or_tqdm(bags, tmp_path):
+    """The forkserver's imports are the critical path of the cluster's start (issue 12): ``batch`` starts it
+    before its own imports. The forkserver's start is replaced by a stop that tells which of those modules this
+    process had imported by then (none), and that it was asked to preload the analysis."""
+    script = (
+        "import sys\n"
+        "from task_recognition import batch, parallel\n"
+        "def stop(modules):\n"
+        "    print(sorted(m for m in ('numpy', 'yaml', 'tqdm', 'distributed') if m in sys.modules), modules)\n"
+        "    raise SystemExit(0)\n"
+        "parallel.start_forkserver = stop\n"
+        f"batch.main([{str(bags)!r}, '--out', {str(tmp_path / 'r.csv')!r}, '--jobs', '2', '--quiet'])\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("[] ['task_recognition.batch', 'task_recognition.analyze'"), done.stdout
+
+
 def test_a_recording_with_several_motions_gives_one_row_per_segment():
     def result(names, segments=()):
         tasks = [DetectedTask(n, k + 1, 0.0, None if n == "com" else 2.0, [0.0]) for k, n in enumerate(names)]

@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from task_recognition.errors import ConfigError
+from task_recognition import parallel
 from task_recognition.parallel import run_all
 
 
@@ -50,3 +51,15 @@ def test_bad_job_count_and_unreachable_scheduler_are_one_line_errors(monkeypatch
         list(run_all(math.sqrt, [1.0], jobs=0))
     with pytest.raises(ConfigError, match="cannot connect to the Dask scheduler tcp://127.0.0.1:9"):
         list(run_all(math.sqrt, [1.0], jobs=1, scheduler="tcp://127.0.0.1:9"))
+
+
+def test_prestart_starts_a_forkserver_only_for_a_local_cluster(monkeypatch):
+    """``prestart`` starts what ``run_all`` would (a local cluster: ``jobs`` > 1, no scheduler) with the same
+    modules, and nothing for an in-process run or an existing cluster."""
+    started = []
+    monkeypatch.setattr(parallel, "start_forkserver", started.append)
+    parallel.prestart(math.sqrt, 1)
+    parallel.prestart(math.sqrt, 2, "tcp://127.0.0.1:9")
+    assert started == []
+    parallel.prestart(_error_row, 2, None, ["json"])
+    assert started == [parallel.worker_modules(_error_row, ["json"])] == [[__name__, "json"]]

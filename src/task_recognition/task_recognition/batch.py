@@ -22,13 +22,17 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .config import config_file
 from .errors import ConfigError, TaskRecognitionError
-from .parallel import default_jobs, run_all
-from .progress import set_quiet
-from .results import Method, RecognitionResult
+from .methods import Method
+from .parallel import default_jobs, prestart, run_all
+
+if TYPE_CHECKING:
+    from .results import RecognitionResult
+
+# This module imports nothing heavy (no numpy, yaml or tqdm): main() starts the local cluster's forkserver, whose
+# imports are the cluster's critical path, before its own imports (config, progress: ~0.17 CPU-s).
 
 BAG_SUFFIXES = (".mcap", ".db3", ".bag")
 # what analyse() imports, the ROS 2 Jazzy type store included (its first use imports the store modules of every
@@ -191,16 +195,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
-    set_quiet(args.quiet)
+    jobs = args.jobs or default_jobs()
     bags = [str(p) for p in find_bags(args.paths)]
+    previous = read_output(args.out)
+    done = {row["bag"] for row in previous}
+    todo = bags if args.force else [b for b in bags if b not in done]
+    if args.pool is not None and not args.pool.is_file():
+        msg = f"--pool {args.pool.absolute()}: no such file"
+        raise ConfigError(msg)
+    if todo:
+        prestart(analyse, jobs, args.scheduler, WORKER_MODULES)
+    from .config import config_file
+    from .progress import set_quiet
+
+    set_quiet(args.quiet)
     pool_file = (args.pool if args.pool is not None else config_file("task_pool.yaml")).absolute()
     if not pool_file.is_file():
         msg = f"--pool {pool_file}: no such file"
         raise ConfigError(msg)
     settings = Settings(str(pool_file), args.method, args.topic, args.base_topic or None, args.salvage)
-    previous = read_output(args.out)
-    done = {row["bag"] for row in previous}
-    todo = bags if args.force else [b for b in bags if b not in done]
     redo = set(todo)
     keep = [row for row in previous if row["bag"] not in redo]
     try:
@@ -218,7 +231,7 @@ def main(argv: list[str]) -> int:
     with stream:
         writer = csv.DictWriter(stream, COLUMNS)
         on_error = lambda bag, err: [error_row(bag, f"analysis failed: {type(err).__name__}: {_one_line(err)}")]  # noqa: E731
-        for rows in run_all(analyse, todo, settings, jobs=args.jobs or default_jobs(), scheduler=args.scheduler,
+        for rows in run_all(analyse, todo, settings, jobs=jobs, scheduler=args.scheduler,
                             desc="batch", unit="bag", on_error=on_error, preload=WORKER_MODULES, cost=bag_bytes):
             for row in rows:
                 writer.writerow(to_csv(row))

@@ -23,7 +23,6 @@ from contextlib import contextmanager
 from typing import Any
 
 from .errors import ConfigError
-from .progress import progress_bar
 
 CONNECT_TIMEOUT_S = 10.0
 
@@ -61,6 +60,24 @@ def start_forkserver(preload: Sequence[str]) -> None:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+def worker_modules(function: Callable[..., Any], preload: Sequence[str] = ()) -> list[str]:
+    """What the local workers of :func:`run_all` ``(function, ..., preload=preload)`` start with imported."""
+    return [name for name in (function.__module__, *preload) if name != "__main__"]
+
+
+def prestart(function: Callable[..., Any], jobs: int, scheduler: str | None = None, preload: Sequence[str] = ()) -> None:
+    """Start now the forkserver of the local cluster that :func:`run_all` ``(function, items, jobs=jobs,
+    scheduler=scheduler, preload=preload)`` (``items`` not empty) will start; nothing when it will not start one.
+
+    The forkserver's imports are the critical path of a cluster's start: its workers start their first task
+    when they are done (≈ 1.7 CPU-s). A command that calls this before its own imports (numpy, its config, tqdm:
+    ≈ 0.17 CPU-s) and its preparation overlaps them with the forkserver's; :func:`run_all` then finds the server
+    running (:func:`start_forkserver`).
+    """
+    if jobs > 1 and not scheduler:
+        start_forkserver(worker_modules(function, preload))
 
 
 def local_worker_config() -> dict[str, Any]:
@@ -159,6 +176,8 @@ def run_all(
         raise ConfigError(msg)
     if not items:
         return
+    from .progress import progress_bar  # tqdm: not before a command's prestart
+
     with progress_bar(len(items), desc, unit) as bar:
         if jobs == 1 and not scheduler:
             for item in items:
@@ -166,8 +185,7 @@ def run_all(
                 bar.update(1)
                 yield result
             return
-        modules = [name for name in (function.__module__, *preload) if name != "__main__"]
-        with dask_client(min(jobs, len(items)), scheduler, modules) as client:
+        with dask_client(min(jobs, len(items)), scheduler, worker_modules(function, preload)) as client:
             order = sorted(range(len(items)), key=lambda k: -cost(items[k])) if cost else range(len(items))
             yield from _in_input_order(_completed(client, function, items, args, order, on_error, bar))
 

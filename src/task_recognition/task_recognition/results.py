@@ -3,20 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from enum import Enum
 from typing import Any
 
 import numpy as np
 
+from .methods import Method
 
 AT_REST_NOTE = "robot at rest: no joint moved beyond its noise floor, no task to recognise"
-
-
-class Method(str, Enum):
-    """Task-selection methods: Alg. 1 as published, or this project's robust variant."""
-
-    PAPER = "paper"
-    ROBUST = "robust"
 
 
 @dataclass

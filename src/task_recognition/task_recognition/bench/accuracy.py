@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from ..config import config_file
 from ..errors import ConfigError
-from ..parallel import default_jobs, run_all
+from ..parallel import default_jobs, prestart, run_all
 from ..pool import TaskPool, load_pool
 from ..progress import set_quiet
 from ..results import Method, RecognitionResult
@@ -320,8 +320,10 @@ def main(argv: list[str]) -> int:
     set_quiet(args.quiet)
     start = time.perf_counter()
     pool_file = str(config_file("task_pool.yaml"))
+    jobs = args.jobs or default_jobs()
+    prestart(evaluate, jobs, args.scheduler)  # the workers' imports overlap the drawing of the random stacks
     specs = [spec for family in families for spec in family.specs(args.count, args.seed)]
-    cases = list(run_all(evaluate, specs, tuple(methods), pool_file, args.cache, jobs=args.jobs or default_jobs(),
+    cases = list(run_all(evaluate, specs, tuple(methods), pool_file, args.cache, jobs=jobs,
                          scheduler=args.scheduler, desc="bench accuracy"))
     report = {"families": names, "sections": report_sections(cases, methods, load_pool(pool_file)),
               "elapsed_s": time.perf_counter() - start}
