@@ -1,6 +1,7 @@
 """The batched computations behind the analysis's speed give the values of the one-at-a-time ones they replace:
 the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit),
-row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), and each
+row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), reductions
+downdated along a chain of row spaces (to round-off), and each
 "set without one block" read from the set's one factorisation (to round-off), whose triangular inverse is
 LAPACK's (to round-off)."""
 
@@ -52,6 +53,26 @@ def test_row_spaces_added_as_one_batch_equal_those_added_one_by_one() -> None:
         for batched, single in zip(base.added_each(jacobians), [base.added(j) for j in jacobians]):
             assert np.array_equal(batched.basis, single.basis)
             assert np.array_equal(batched.residual, single.residual)
+
+
+def test_reductions_downdated_along_a_chain_equal_those_computed_from_the_basis() -> None:
+    """A row space extended from one whose reductions were computed takes them over and downdates them by the
+    directions it adds: the values equal those computed from its whole basis (to round-off), with regressors
+    (bounded coefficients), candidates of two sizes, and the chain continued twice."""
+    rng = np.random.default_rng(RNG_SEED)
+    samples, nv = 30, 9
+    weights = rng.uniform(0.5, 1.5, samples)
+    regressors = rng.normal(size=(samples, nv, 2))
+    jacobians = [rng.normal(size=(samples, k, nv)) for k in (2, 3, 2, 1, 3)]
+    space = RowSpace(rng.normal(size=(samples, nv)), weights, regressors, np.array([1.0, np.inf]))
+    space.reductions(jacobians)
+    for added in (rng.normal(size=(samples, 2, nv)), rng.normal(size=(samples, 1, nv))):
+        space = space.added(added)
+        downdated = space.reductions(jacobians)
+        assert space._parent is not None and all(id(j) in space._parent._kept for j in jacobians)  # the chain's path
+        fresh = RowSpace.__new__(RowSpace)  # the same row space, its reductions from its own basis
+        fresh.__dict__.update(space.__dict__, _parent=None, _kept={})
+        np.testing.assert_allclose(downdated, fresh.reductions(jacobians), rtol=1e-9)
 
 
 def test_residual_and_error_fields_without_each_block_equal_those_of_row_spaces_without_it() -> None:
