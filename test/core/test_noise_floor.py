@@ -11,7 +11,7 @@ from task_recognition.bench.families import MotionSpec, load_family
 from task_recognition.motion import NOISELESS_SIGMA_RAD, Motion, encoder_quanta, estimate_position_noise, prepare_motion
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
-from task_recognition.reverse_control.bounds import at_bounds
+from task_recognition.reverse_control.bounds import at_bounds, joint_bounds
 from task_recognition.reverse_control.discretisation import VelocityErrors, quantisation_error, step_change, velocity_errors
 from task_recognition.reverse_control.noise_floor import NoiseFloor
 from task_recognition.reverse_control.row_space import RowSpace
@@ -165,6 +165,43 @@ def test_a_joint_chattering_between_its_velocity_bounds_is_bounded_between_them(
     v[30, iv] = -0.1 * limits[iv]  # free, after the chatter
     bounded = at_bounds(_motion(pool, v), robot)
     assert bounded[:20, iv].all() and not bounded[20:, iv].any()
+
+
+def test_a_joint_short_of_its_bound_for_one_sample_between_two_at_it_is_at_it_without_a_side(pool: TaskPool):
+    """In a chatter the velocity may fall short of its bound at one sample without reversing (pink+limits, seed 0,
+    motion 019): that sample is at the bound, with no side; the samples at the bound have the velocity's side."""
+    robot = pool.robot
+    limits = np.asarray(robot.model.velocityLimit)
+    iv = robot.model.joints[robot.model.getJointId(robot.controlled_joints[0])].idx_v
+    v = np.zeros((20, robot.nv))
+    v[:10, iv] = -0.15 * limits[iv]
+    v[5, iv] = -0.12 * limits[iv]
+    bounds = joint_bounds(_motion(pool, v), robot)
+    assert bounds.active[:10, iv].all() and not bounds.active[10:, iv].any()
+    assert bounds.side[5, iv] == 0 and set(bounds.side[[0, 1, 2, 3, 4, 6, 7, 8, 9], iv]) == {-1}
+
+
+@pytest.mark.parametrize("limit_side", [1, -1])
+def test_a_damped_approach_to_a_position_limit_is_at_the_limit_from_its_first_step(pool: TaskPool, limit_side: int):
+    """A damped position limit (Δq ≤ γ (q_max − q), pink's ConfigurationLimit: γ = 0.5) holds a joint from several
+    times POSITION_BOUND_RAD away: the distance halves at every step, to round-off (pink+limits, seed 0, motion
+    009: the first such step, 3.7 mm away, was not found, and the true set could not explain the side of its
+    bounds there). The steps of the approach are at the limit, with its side; the free motion before is not."""
+    robot = pool.robot
+    model = robot.model
+    jid = model.getJointId(robot.controlled_joints[0])
+    iq, iv = model.joints[jid].idx_q, model.joints[jid].idx_v
+    limit = model.upperPositionLimit[iq] if limit_side > 0 else model.lowerPositionLimit[iq]
+    distance = np.concatenate([0.03 - 0.001 * np.arange(20), 0.0081 * 0.5 ** np.arange(8)])  # free, then damped
+    q = np.tile(robot.q_reference, (distance.size, 1))
+    q[:, iq] = limit - limit_side * distance
+    v = np.zeros((distance.size, robot.nv))
+    v[:-1, iv] = np.diff(q[:, iq]) / 0.005
+    motion = Motion(np.arange(distance.size) * 0.005, np.full(distance.size, 0.005), q, v, np.zeros(robot.nv),
+                    np.zeros((robot.nv, robot.nv)), False)
+    bounds = joint_bounds(motion, robot)
+    assert list(np.flatnonzero(bounds.active[:, iv])) == list(range(20, distance.size))
+    assert set(bounds.side[20:, iv]) == {limit_side}
 
 
 def test_velocity_bounds_chattering_in_the_null_space_of_the_tasks_do_not_make_the_recognizer_invent_tasks(pool: TaskPool):

@@ -11,6 +11,10 @@ A bound is taken as active at a sample when, by the robot description's limits a
 
 * the joint is within :data:`POSITION_BOUND_RAD` of a position limit at the start or the end of the sample's
   step (a step that ends at the limit was shaped by it);
+* or its step shrinks its distance to the limit by the same factor as the next step, which is at the limit (a
+  damped position limit, Δq ≤ γ (q_max − q) with a constant γ — pink's ``ConfigurationLimit``, γ = 0.5; Kanoun
+  2012 — holds the joint from several times :data:`POSITION_BOUND_RAD` away: the distance shrinks by 1 − γ at
+  every step, to round-off, which a free motion does not do twice in a row);
 * or its speed is on a plateau at its own largest speed: a controller's velocity bound (the URDF's, or one
   scaled below it — unknown to the observer) flattens the speed for several samples, a free motion reaches its
   peak speed at one instant;
@@ -23,12 +27,19 @@ A bound is taken as active at a sample when, by the robot description's limits a
   joint that no task determines (in the null space of every task's rows, where the QP's cost is its tiny
   regularisation alone) is driven from one bound to the other at each step, and at odd samples of that chatter,
   and at its end, it falls short of the bound — values that neither the tasks nor the bounds define
-  (pink+limits, seed 0, motion 17: the true set's only residual, and a wrong set was reported "explained").
+  (pink+limits, seed 0, motion 17: the true set's only residual, and a wrong set was reported "explained");
+* or it is a single sample between two at a bound: in such a chatter the velocity may also fall short of the
+  bound without reversing (pink+limits, seed 0, motion 019: two such samples, where pink's own active set is
+  the neighbours' less that joint, left 9·10⁻⁴ of the motion unexplained by the true set).
+
+Every bound but a chatter's also has a *side* (:attr:`JointBounds.side`): the upper position limit or a positive
+velocity at its bound (+1), the lower or a negative one (−1). A bound can only hold a joint back: its multiplier
+has a sign, which :mod:`.identifiability` uses as evidence.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,13 +51,29 @@ POSITION_BOUND_RAD = 1e-3  # a joint this close to a position limit is at it
 SPEED_PLATEAU = 1e-7  # relative: a speed this close to the joint's largest speed is on its plateau (a smooth
 # peak sampled at 1 kHz already differs by ~1e-6 from its neighbours; a bound holds to round-off)
 PLATEAU_SAMPLES = 3  # ... over at least this many samples (a free motion peaks at one instant)
+DAMPED_RATIO = 1e-6  # relative: two steps that shrink the distance to a limit by factors this close shrink it alike
+
+
+@dataclass(frozen=True)
+class JointBounds:
+    """Where joints are at a bound along a motion, and on which side (see the module docstring)."""
+
+    active: np.ndarray  # (T, nv) bool: coordinate j at a position or velocity bound at sample t
+    side: np.ndarray  # (T, nv) +1: held back from increasing (upper limit, positive speed bound), −1: from
+    # decreasing, 0: not at a bound, or no side known (a chatter's samples, or evidence of both sides)
 
 
 def at_bounds(motion: Motion, robot: RobotModel) -> np.ndarray:
     """(T, nv) bool: coordinate j at a position or velocity bound at sample t (controlled 1-DoF joints only)."""
+    return joint_bounds(motion, robot).active
+
+
+def joint_bounds(motion: Motion, robot: RobotModel) -> JointBounds:
+    """The bounds active along ``motion`` and their sides (controlled 1-DoF joints only)."""
     model = robot.model
     q, v = motion.configurations, motion.velocities
-    out = np.zeros(v.shape, dtype=bool)
+    position = np.zeros(v.shape)  # the side of a position limit the joint is at (+1 upper, −1 lower)
+    speed = np.zeros(v.shape, dtype=bool)  # at a velocity bound (its side: the velocity's sign)
     for jid in range(1, model.njoints):
         joint = model.joints[jid]
         if joint.nq != 1 or joint.nv != 1 or robot.controlled_mask[joint.idx_v] == 0.0:
@@ -54,17 +81,37 @@ def at_bounds(motion: Motion, robot: RobotModel) -> np.ndarray:
         iq, iv = joint.idx_q, joint.idx_v
         lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
         if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
-            dist = np.minimum(q[:, iq] - lo, hi - q[:, iq])
-            near = dist < POSITION_BOUND_RAD
-            out[:, iv] |= near | np.append(near[1:], near[-1])
-        speed = np.abs(v[:, iv])
-        top = float(speed.max())
+            for limit_side, dist in ((1.0, hi - q[:, iq]), (-1.0, q[:, iq] - lo)):
+                position[_at_position_limit(dist), iv] = limit_side
+        top = float(np.abs(v[:, iv]).max())
         if top <= 0.0:
             continue
-        plateau = speed >= (1.0 - SPEED_PLATEAU) * top
+        plateau = np.abs(v[:, iv]) >= (1.0 - SPEED_PLATEAU) * top
         if np.count_nonzero(plateau) >= PLATEAU_SAMPLES:
-            out[:, iv] |= plateau
-    return _chatter(out | _at_common_speed_share(v, robot), v)
+            speed[:, iv] = plateau
+    speed |= _at_common_speed_share(v, robot)
+    held = (position != 0.0) | speed
+    side = np.where(speed, np.sign(v), position)
+    side[speed & (position != 0.0) & (np.sign(v) != position)] = 0.0  # evidence of both sides: none
+    bridged = held.copy()
+    bridged[1:-1] |= held[:-2] & held[2:]
+    active = _chatter(bridged, v)
+    reverses = np.zeros(v.shape, dtype=bool)  # the velocity reverses into or out of the sample: a chatter's, no side
+    reverses[1:] |= v[1:] * v[:-1] < 0.0
+    reverses[:-1] |= v[1:] * v[:-1] < 0.0
+    return JointBounds(active, np.where(active & ~reverses, side, 0.0).astype(np.int8))
+
+
+def _at_position_limit(dist: np.ndarray) -> np.ndarray:
+    """(T,) bool: samples of one joint held by a limit at distance ``dist`` (T,): within :data:`POSITION_BOUND_RAD` at
+    the start or the end of the step, or on a damped approach to such a step (see the module docstring)."""
+    near = dist < POSITION_BOUND_RAD
+    out = near | np.append(near[1:], near[-1])
+    ratio = np.divide(dist[1:], dist[:-1], out=np.full(dist.size - 1, np.nan), where=dist[:-1] > 0.0)  # (T-1,) step t
+    for t in range(dist.size - 3, -1, -1):
+        if out[t + 1] and not out[t] and 0.0 < ratio[t] < 1.0 and abs(ratio[t] - ratio[t + 1]) <= DAMPED_RATIO * ratio[t + 1]:
+            out[t] = True
+    return out
 
 
 def _chatter(bounded: np.ndarray, v: np.ndarray) -> np.ndarray:
