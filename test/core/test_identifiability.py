@@ -6,11 +6,17 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from task_recognition.analyze import format_table
 from task_recognition.bench.families import MotionSpec, load_family
+from task_recognition.motion import Motion
 from task_recognition.nodes.conversions import result_caveat, result_flagged
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
+from task_recognition.reverse_control.candidates import Candidates
+from task_recognition.reverse_control.identifiability import BoundSides
+from task_recognition.reverse_control.kinematics import pool_kinematics
 
 
 def _pink_limits(pool: TaskPool, index: int):
@@ -21,12 +27,12 @@ def _pink_limits(pool: TaskPool, index: int):
 def test_a_set_that_bounds_leave_unidentifiable_is_reported_ambiguous_not_confident(pool: TaskPool):
     """Tuning seed 0, pink+limits motion 19: 24 joints at bounds; the true set and the greedy one both explain the
     masked motion to round-off (the greedy one was reported "explained", and wrong). The answer is the smallest
-    set that explains it, ambiguous, with its alternatives: sets without one of its tasks that explain the motion
-    to its floor, none of them merely a superset of it."""
+    set that explains it with the bounds holding the joints, ambiguous, with its alternatives: sets without one
+    of its tasks that do so too, none of them merely a superset of it."""
     motion = _pink_limits(pool, 19)
     result = recognize(motion.trajectory, pool)
     assert result.explained and result.ambiguous and not result.confident
-    assert sorted(result.names) == sorted(motion.truth) or result.alternatives
+    assert sorted(result.names) == sorted(motion.truth)  # found by the held selection (the greedy sets are not held)
     for names in result.alternatives:
         assert set(result.names) - set(names), names  # each lacks a reported task
         assert names == sorted(names)
@@ -58,3 +64,42 @@ def test_a_recording_is_ambiguous_when_one_of_its_segments_is():
     doc = merged.to_dict()
     assert merged.explained and merged.ambiguous and not merged.confident and doc["alternatives"] == []
     assert [s["ambiguous"] for s in doc["segments"]] == [False, True] and doc["segments"][1]["alternatives"] == [["com"]]
+
+
+def test_a_bound_holds_a_joint_back_and_never_drives_it(pool: TaskPool):
+    """q̇ = J_Sᵀy − μ s e_j (μ > 0, s the side of the bound of joint j) is held: the bound takes back what the
+    tasks' motion would carry past it. q̇ = J_Sᵀy + μ s e_j — the tasks' motion would leave the bound, pulled back
+    inside, and the joint still moves as if held — is not, by μ² ‖P e_j‖², though the masked motion of the two
+    is the same and the mask alone cannot tell them apart."""
+    robot = pool.robot
+    n = 6
+    q = np.tile(robot.q_reference, (n, 1))
+    motion = Motion(np.arange(n) * 0.005, np.full(n, 0.005), q, np.zeros((n, robot.nv)), np.zeros(robot.nv),
+                    np.zeros((robot.nv, robot.nv)), False)
+    kin = pool_kinematics(motion, pool, ["right_grab"])
+    rows = np.concatenate([kin.support, kin.jacobians["right_grab"]], axis=1)
+    tasks = np.einsum("tkn,tk->tn", rows, np.random.default_rng(0).normal(size=rows.shape[:2]))
+    j = robot.model.joints[robot.model.getJointId("arm_left_2_joint")].idx_v  # no row of the set moves it
+    side = np.zeros((n, robot.nv), dtype=np.int8)
+    side[:, j] = 1  # held back from increasing (at its upper bound)
+    none = Candidates({}, {})
+    outside = np.eye(robot.nv)[j]
+    for sign, held in ((-1.0, True), (1.0, False)):
+        velocities = tasks + sign * 0.3 * outside
+        sides = BoundSides(velocities, motion.weights_s, kin, side, np.zeros(side.shape, dtype=bool))
+        residual = sides.held_residual(none, ["right_grab"], np.zeros(0))
+        assert (residual < 1e-20) == held
+        if not held:
+            assert np.isclose(residual, 0.3**2 * n * 0.005, rtol=1e-9)  # ‖P e_j‖ = 1: no row moves the joint
+    free = BoundSides(tasks + 0.3 * outside, motion.weights_s, kin, side, side != 0)  # a bound without a side
+    assert free.held_residual(none, ["right_grab"], np.zeros(0)) < 1e-20
+
+
+def test_a_set_whose_tasks_would_leave_the_bounds_is_not_an_explanation(pool: TaskPool):
+    """Tuning seed 0, pink+limits motion 29: three sets explain the masked motion to round-off; the greedy one
+    ({com, gaze, ...}) was reported, ambiguous. Only the true set's tasks push the joints into the bounds they are
+    held at (held residual 10⁻²² of the motion; the others 1.5–2); it is the answer, confident."""
+    motion = _pink_limits(pool, 29)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == sorted(motion.truth)
+    assert result.confident and result.alternatives == []

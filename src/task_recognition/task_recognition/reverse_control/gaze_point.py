@@ -146,13 +146,37 @@ def refine_gaze_point(
     (Levenberg–Marquardt from ``start``). ``current`` is that row space with the gaze rows at ``start``; the
     refined point is returned only if it stays in front of the camera and at least halves the residual.
     """
-    sqrt_w = np.sqrt(others.weights)[:, None]
-
-    def residuals(points: np.ndarray) -> np.ndarray:  # (B, 3) -> (B, T nv)
-        spaces = others.added_each([kin.gaze_jacobian(name, p) for p in points])
-        return np.array([(space.residual * sqrt_w).ravel() for space in spaces])
-
+    residuals = _row_space_residuals(kin, name, others)
     sol = least_squares_lm(residuals, start, xtol=1e-10, ftol=1e-12, max_nfev=60)
     if kin.camera_points(name, sol.x)[:, 2].min() > MIN_DEPTH and 2.0 * sol.cost < current.residual_norm():
         return sol.x
     return None
+
+
+def refine_gaze_point_on_axis(kin: PoolKinematics, name: str, start: np.ndarray, others: RowSpace) -> np.ndarray | None:
+    """:func:`refine_gaze_point` from the best of ``start`` and the points of the last optical axis at
+    :data:`START_DEPTHS_M`, or None if that does not halve the residual at ``start``.
+
+    Where joints at bounds hide most of the motion, the residual is small at points far from the true one, and the
+    refinement from the image-path estimate stops in a local minimum (pink+limits, seed 2, motion 037: 5·10⁻⁷ of
+    the motion there, 3·10⁻¹⁵ at the true point, which, as every converged gaze task's, lies on the last optical
+    axis)."""
+    residuals = _row_space_residuals(kin, name, others)
+    rot_end, pos_end = kin.camera_rotations[name][-1], kin.camera_positions[name][-1]
+    starts = np.array([start] + [pos_end + depth * rot_end[:, 2] for depth in START_DEPTHS_M])
+    costs = np.sum(residuals(starts) ** 2, axis=1)
+    sol = least_squares_lm(residuals, starts[int(np.argmin(costs))], xtol=1e-10, ftol=1e-12, max_nfev=60)
+    if kin.camera_points(name, sol.x)[:, 2].min() > MIN_DEPTH and 4.0 * sol.cost < costs[0]:
+        return sol.x
+    return None
+
+
+def _row_space_residuals(kin: PoolKinematics, name: str, others: RowSpace) -> Callable[[np.ndarray], np.ndarray]:
+    """Points (B, 3) gazed at by ``name`` -> the weighted residuals (B, T nv) of ``others`` plus its gaze rows."""
+    sqrt_w = np.sqrt(others.weights)[:, None]
+
+    def residuals(points: np.ndarray) -> np.ndarray:
+        spaces = others.added_each([kin.gaze_jacobian(name, p) for p in points])
+        return np.array([(space.residual * sqrt_w).ravel() for space in spaces])
+
+    return residuals

@@ -15,11 +15,11 @@ from ..pool import TaskPool
 from ..results import Method, RecognitionResult, SegmentResult, merge_segments
 from ..tasks import GazeTask
 from ..trajectory import JointTrajectory
-from .bounds import at_bounds, bound_warning, masked_kinematics
+from .bounds import bound_warning, joint_bounds, masked_kinematics
 from .candidates import Candidates, build_candidates
 from .discretisation import control_steps, velocity_errors
 from .gaze_point import estimate_gaze_point
-from .identifiability import alternative_sets
+from .identifiability import BoundSides, alternative_sets
 from .kinematics import pool_kinematics
 from .noise_floor import NoiseFloor
 from .paper import select_paper
@@ -114,11 +114,13 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         if rests:
             return recognize_stacks(trajectory, pool, options, motion.times_s[rests] + options.skip_ms / 1000.0, [],
                                     switches=True)
-    reg = regularisation_columns(motion, pool)
-    bounded = at_bounds(motion, pool.robot)
+    reg = recorded_reg = regularisation_columns(motion, pool)
+    bounds = joint_bounds(motion, pool.robot)
+    bounded = bounds.active
     errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms, bounded)  # of the data as recorded
     warnings = []
     mask = None
+    recorded = motion
     if bounded.any():  # the bounds' directions join the row space where they are active (see .bounds)
         mask = 1.0 - bounded
         motion = replace(motion, velocities=motion.velocities * mask)
@@ -140,7 +142,9 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         warnings.append(separation_warning(separation))
     alternatives: list[list[str]] = []
     if mask is not None and method is Method.ROBUST and separation is None and chosen:  # (.identifiability)
-        chosen, coarse_candidates, alternatives = alternative_sets(coarse, pool, coarse_candidates, chosen)
+        sides = None if motion.smoothed else BoundSides.at_samples(recorded, bounds, step, coarse_motion.weights_s, computed,
+                                                                   recorded_reg)
+        chosen, coarse_candidates, alternatives = alternative_sets(coarse, pool, coarse_candidates, chosen, sides)
         if alternatives:
             warnings.append(ambiguity_warning(chosen, alternatives))
     # the support and the selected tasks only, on every sample (those of the coarse pass are not computed again)
