@@ -12,19 +12,20 @@ from threadpoolctl import ThreadpoolController
 from ..errors import TrajectoryError
 from ..motion import Motion, prepare_motion
 from ..pool import TaskPool
+from ..robot import RobotModel
 from ..results import Method, RecognitionResult, SegmentResult, merge_segments
 from ..tasks import GazeTask
 from ..trajectory import JointTrajectory
 from .bounds import bound_warning, joint_bounds, masked_kinematics
 from .candidates import Candidates, build_candidates
-from .discretisation import control_steps, velocity_errors
+from .discretisation import VelocityErrors, control_steps, velocity_errors
 from .gaze_point import estimate_gaze_point
 from .identifiability import BoundSides, alternative_sets
 from .kinematics import pool_kinematics
 from .noise_floor import NoiseFloor
 from .paper import select_paper
 from .problem import SelectionProblem
-from .regularisation import regularisation_columns
+from .regularisation import RegularisationColumns, regularisation_columns
 from .report import report
 from .robust import select_robust
 from .separation import MIN_SEPARATION, Separation
@@ -114,19 +115,13 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         if rests:
             return recognize_stacks(trajectory, pool, options, motion.times_s[rests] + options.skip_ms / 1000.0, [],
                                     switches=True)
-    reg = recorded_reg = regularisation_columns(motion, pool)
+    reg = regularisation_columns(motion, pool)
     bounds = joint_bounds(motion, pool.robot)
     bounded = bounds.active
     errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms, bounded)  # of the data as recorded
-    warnings = []
-    mask = None
-    recorded = motion
-    if bounded.any():  # the bounds' directions join the row space where they are active (see .bounds)
-        mask = 1.0 - bounded
-        motion = replace(motion, velocities=motion.velocities * mask)
-        reg = None if reg is None else reg.masked(mask)
-        errors = None if errors is None else errors.masked(mask)
-        warnings.append(bound_warning(bounded, pool.robot))
+    warnings: list[str] = []
+    recorded, recorded_reg = motion, reg
+    motion, reg, errors, mask = _masked(motion, reg, errors, bounded, pool.robot, warnings)
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
     coarse_motion = motion.every(step)
     data = pool.robot.model.createData()  # one pinocchio work space for both passes
@@ -168,6 +163,19 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     result.warnings[:0] = warnings
     result.alternatives = alternatives
     return result
+
+
+def _masked(motion: Motion, reg: RegularisationColumns | None, errors: VelocityErrors | None, bounded: np.ndarray,
+            robot: RobotModel, warnings: list[str]) -> tuple[Motion, RegularisationColumns | None, VelocityErrors | None, np.ndarray | None]:
+    """The motion, regularisation and velocity errors with the coordinates at a bound removed — the bounds'
+    directions join the row space where they are active (see :mod:`.bounds`) — and the mask (None: no bound,
+    everything as given). The bounds' warning joins ``warnings``."""
+    if not bounded.any():
+        return motion, reg, errors, None
+    mask = 1.0 - bounded
+    warnings.append(bound_warning(bounded, robot))
+    return (replace(motion, velocities=motion.velocities * mask), None if reg is None else reg.masked(mask),
+            None if errors is None else errors.masked(mask), mask)
 
 
 def _selected_on_every_sample(
