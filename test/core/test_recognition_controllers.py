@@ -133,16 +133,17 @@ def test_each_task_carries_the_share_of_the_motion_it_alone_explains(pool: TaskP
 
 
 def test_a_set_explained_on_the_selection_samples_only_is_kept_flagged_when_every_sample_reaches_its_floor_with_more(pool: TaskPool):
-    """pink + joint limits, seed 1, motion 002: the true set explains the selection's samples to their floor but
-    not every sample (the bounds' chatter between them). Selected again on every sample, the fixed point reaches
-    that floor only with a spurious task fitted to the chatter (two_feet): the first set is kept, and the result
-    says that it is not explained, and where."""
+    """pink + joint limits, seed 1, motion 034: the true set explains the selection's samples to their floor but
+    not every sample (0.08 % of the motion is left between them). Selected again on every sample, the fixed point
+    reaches that floor only with tasks fitted to what lies between the selection samples: the first set is kept,
+    and the result says that it is not explained, and where. (Motion 002 was this case until the chatter samples
+    short of their bound were found to be at it: its true set is now explained on every sample.)"""
     from task_recognition.bench.families import load_family
 
     family = load_family("pink+limits")
-    spec = next(s for s in family.specs(3, 1) if s.name.endswith("002"))
+    spec = next(s for s in family.specs(35, 1) if s.name.endswith("034"))
     motion = family.build(spec, pool)
     result = recognize(motion.trajectory, pool)
-    assert sorted(result.names) == sorted(motion.truth) == ["chest", "com", "gaze", "left_screw"]
+    assert sorted(result.names) == sorted(motion.truth) == ["com", "head", "left_screw"]
     assert not result.explained
     assert any("left unexplained between the selection samples" in w for w in result.warnings)
