@@ -175,6 +175,23 @@ def read_output(path: Path) -> list[dict[str, str]]:
         raise ConfigError(msg) from err
 
 
+def open_output(path: Path, previous: list[dict[str, str]], redo: set[str]):
+    """``path`` open for appending rows, after the rows of ``previous`` whose bags are not in ``redo``: the file
+    is (re)written when it is new or loses rows (``--force``)."""
+    keep = [row for row in previous if row["bag"] not in redo]
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if len(keep) != len(previous) or not previous:
+            with path.open("w", newline="") as stream:
+                writer = csv.DictWriter(stream, COLUMNS)
+                writer.writeheader()
+                writer.writerows(keep)
+        return path.open("a", newline="")
+    except OSError as err:
+        msg = f"{path}: cannot write ({err.strerror or err})"
+        raise ConfigError(msg) from err
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="task-recognition batch", description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+", type=Path, metavar="BAG_OR_DIR",
@@ -203,6 +220,9 @@ def main(argv: list[str]) -> int:
     if args.pool is not None and not args.pool.is_file():
         msg = f"--pool {args.pool.absolute()}: no such file"
         raise ConfigError(msg)
+    stream = open_output(args.out, previous, set(todo))
+    # after the checks that can stop the command (but the default pool's, an installation fault): a forkserver
+    # started for nothing would go on importing for seconds after this process has exited
     if todo:
         prestart(analyse, jobs, args.scheduler, WORKER_MODULES)
     from .config import config_file
@@ -211,22 +231,10 @@ def main(argv: list[str]) -> int:
     set_quiet(args.quiet)
     pool_file = (args.pool if args.pool is not None else config_file("task_pool.yaml")).absolute()
     if not pool_file.is_file():
+        stream.close()
         msg = f"--pool {pool_file}: no such file"
         raise ConfigError(msg)
     settings = Settings(str(pool_file), args.method, args.topic, args.base_topic or None, args.salvage)
-    redo = set(todo)
-    keep = [row for row in previous if row["bag"] not in redo]
-    try:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        if len(keep) != len(previous) or not previous:  # --force dropped rows, or a new file: (re)write it
-            with args.out.open("w", newline="") as stream:
-                writer = csv.DictWriter(stream, COLUMNS)
-                writer.writeheader()
-                writer.writerows(keep)
-        stream = args.out.open("a", newline="")
-    except OSError as err:
-        msg = f"{args.out}: cannot write ({err.strerror or err})"
-        raise ConfigError(msg) from err
     motions = failed = 0
     with stream:
         writer = csv.DictWriter(stream, COLUMNS)
