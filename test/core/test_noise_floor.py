@@ -299,3 +299,35 @@ def test_a_task_missed_below_the_noise_floor_of_mocap_data_is_not_reported_expla
     # below ε on every sample: not a set explained between the selection samples only (no re-selection, no such warning)
     assert result.final_residual <= result.epsilon
     assert not any("between the selection samples" in w for w in result.warnings), result.warnings
+
+
+@pytest.fixture(scope="module")
+def mocap_seed_1() -> dict:
+    """The default-level mocap specs of the first 13 random stacks of seed 1, by name (drawing them simulates
+    each stack once: ~17 s)."""
+    family = load_family("mocap")
+    return {s.name: s for s in family.specs(13, 1) if s.params["level"] == [0.0005, 0.25]}
+
+
+def test_on_noisy_data_a_task_whose_motion_the_gazed_point_took_up_is_found(pool: TaskPool, mocap_seed_1: dict):
+    """Mocap random stack 006 (seed 1): {com, gaze}. With the gazed point fitted for {gaze} alone, CoM explains
+    0.9 times its significance threshold, and the selection stopped at {gaze}, 1.41 times the expected noise
+    (flagged). The set's residual is above the verdict's tolerance, so the selection goes on; measured with the
+    gazed point refined for {gaze, com}, as a gaze task's own gain is, CoM explains 1.4 times its threshold."""
+    motion = load_family("mocap").build(mocap_seed_1["random 006"], pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == sorted(motion.truth) == ["com", "gaze"]
+    assert result.explained
+
+
+def test_on_noisy_data_a_significant_task_is_added_when_the_one_that_explains_most_is_not(pool: TaskPool, mocap_seed_1: dict):
+    """Mocap random stack 012 (seed 1): six tasks, four of them small. The task of largest explained motion
+    (6-dimensional) was not significant above its dimensions' noise and the data's errors, and forward selection
+    stopped there, although a 3-dimensional one that explains less was significant: the selection ended in
+    separation with {chest, gaze}. Trying the next tasks in turn gives five of the six (two_feet, 1.03 times its
+    threshold, stays below the noise) — not explained, and without a separation warning."""
+    motion = load_family("mocap").build(mocap_seed_1["random 012"], pool)
+    result = recognize(motion.trajectory, pool)
+    assert set(result.names) == set(motion.truth) - {"two_feet"}
+    assert not result.explained
+    assert not any("separation" in w for w in result.warnings), result.warnings

@@ -109,6 +109,11 @@ class NoiseFloor:
         expected = complement_noise + discretisation + self.floor  # ε with its margin factors at 1
         return residual <= min(epsilon, EXPLAINED_TOLERANCE * expected)
 
+    def explained(self, space: RowSpace) -> bool:
+        """:meth:`explains` for the residual of ``space`` and the noise and errors expected in its complement."""
+        complement = self.complement_noise(space)
+        return self.explains(space.residual_norm(), complement, self.errors_beyond_noise(self.outside(space), complement))
+
     def significant(self, reduction: float, dim: int, errors_taken: float = 0.0) -> bool:
         """Whether a task explains more motion than noise along ``dim`` directions would, plus ``errors_taken``:
         the systematic velocity errors its rows take from the residual (:meth:`errors_taken`)."""

@@ -22,7 +22,7 @@ from .candidates import Candidates
 from .gaze_point import refine_gaze_point
 from .problem import SelectionProblem
 from .row_space import RowSpace
-from .separation import Separation, select_by_separation
+from .separation import Separation, refined_space, select_by_separation
 
 
 def select_robust(
@@ -70,25 +70,64 @@ def fixed_point(
 def forward(
     problem: SelectionProblem, candidates: Candidates, chosen: list[str], exclude: frozenset[str] = frozenset()
 ) -> tuple[Candidates, list[str]]:
-    """Add, while the residual is above the noise floor, the task whose rows explain most of it."""
+    """Add, while the motion is not explained (the verdict, :meth:`.NoiseFloor.explained`: on exact data the
+    residual above ε; on noisy data also above the verdict's tolerance, below ε's margin), the task whose rows
+    explain most of the residual (:func:`_largest_significant`). A set the verdict flags is no place to stop
+    while a significant task is left: mocap seed 1, random 006, {gaze} at 1.41x its expected noise, CoM left out."""
     noise = problem.noise
     chosen = list(chosen)
     space = problem.space_of(candidates, chosen)
-    while space.residual_norm() > noise.epsilon(space) and len(chosen) + len(exclude) < len(candidates):
-        names = [n for n in candidates if n not in chosen and n not in exclude]
-        gains = dict(zip(names, space.reductions([candidates[n].jacobian for n in names]).tolist()))
-        top = max(gains.values())
-        # largest explained motion; among (nearly) equal ones the smaller task
-        best = max(gains, key=lambda n: (round(gains[n] / max(top, 1e-300), 6), -candidates[n].dim))
-        dim = candidates[best].dim
-        if not noise.significant(gains[best], dim):
+    while not noise.explained(space) and len(chosen) + len(exclude) < len(candidates):
+        added = _largest_significant(problem, candidates, chosen, exclude, space)
+        if added is None:
             break
-        trial_candidates, trial = space_with(problem, candidates, chosen + [best], best)
-        if not noise.significant(space.residual_norm() - trial.residual_norm(), dim, noise.errors_taken(space, trial, dim)):
-            break  # what it explains is the data's systematic error in its rows
+        best, candidates, space = added
         chosen.append(best)
-        candidates, space = trial_candidates, trial
     return candidates, chosen
+
+
+def _largest_significant(
+    problem: SelectionProblem, candidates: Candidates, chosen: list[str], exclude: frozenset[str], space: RowSpace
+) -> tuple[str, Candidates, RowSpace] | None:
+    """The task not in ``chosen`` (nor ``exclude``) whose rows explain most of ``space``'s residual, with the
+    candidates and row space once it is added, if what it explains is significant (above the noise of its
+    dimensions, and above the data's systematic errors in its rows); None if it is not.
+
+    On noisy data the next tasks are tried in turn (by explained motion) when the first is not significant: the
+    significance test counts the noise of a task's dimensions, so a 3-dimensional task can be significant where a
+    6-dimensional one that explains a little more is not. Several small tasks missed together leave a residual
+    well above the noise that no single task of the largest explained motion stands out of (mocap, seed 1, random
+    012: two_feet, the largest, 1.02x its threshold, short of the 1.09x its systematic errors raise it to;
+    right_grab, 1.31x, was never tried, and the selection ended in separation with two of its six tasks). And when
+    the set has a gaze task, a task is also tried with the gazed points refined for the set with it. On exact data
+    the first one only, with the points held, as before (its threshold is round-off and discretisation error)."""
+    noise = problem.noise
+    names = [n for n in candidates if n not in chosen and n not in exclude]
+    gains = dict(zip(names, space.reductions([candidates[n].jacobian for n in names]).tolist()))
+    top = max(gains.values())
+    # largest explained motion; among (nearly) equal ones the smaller task (sorted is stable: ties keep pool order)
+    ranked = sorted(names, key=lambda n: (round(gains[n] / max(top, 1e-300), 6), -candidates[n].dim), reverse=True)
+    refine = problem.motion.smoothed and any(n in candidates.gaze_points for n in chosen)
+    for best in ranked if problem.motion.smoothed else ranked[:1]:
+        dim = candidates[best].dim
+        if noise.significant(gains[best], dim):
+            trial_candidates, trial = space_with(problem, candidates, chosen + [best], best)
+            if _significant_gain(noise, space, trial, dim):
+                return best, trial_candidates, trial
+        if refine:
+            # a gazed point fitted without the task has taken up part of its motion (head = gaze + CoM): the gain
+            # of the set with it is measured with the points refined for that set, as a gaze task's own is
+            trial_candidates, trial = refined_space(problem, candidates, chosen + [best])
+            if _significant_gain(noise, space, trial, dim):
+                return best, trial_candidates, trial
+        # else what it explains is the data's systematic error in its rows
+    return None
+
+
+def _significant_gain(noise, space: RowSpace, trial: RowSpace, dim: int) -> bool:
+    """Whether the ``dim`` rows that make ``trial`` of ``space`` explain significant motion, above the data's
+    systematic errors in them."""
+    return noise.significant(space.residual_norm() - trial.residual_norm(), dim, noise.errors_taken(space, trial, dim))
 
 
 def prune_once(
@@ -128,12 +167,16 @@ def prune_once(
                 return candidates, swapped
             # the smaller task may need another one to explain what the bigger one covered (head = gaze + CoM):
             # keep the smaller explanation if it also reaches the noise floor with fewer task dimensions
-            candidates, completed = forward(problem, candidates, swapped, exclude=frozenset([name]))
-            candidates, completed_space = space_with(problem, candidates, completed, smaller)
-            if candidates.dims(completed) < candidates.dims(chosen) and completed_space.residual_norm() <= noise.epsilon(
+            completing, completed = forward(problem, candidates, swapped, exclude=frozenset([name]))
+            completing, completed_space = space_with(problem, completing, completed, smaller)
+            if completing.dims(completed) < completing.dims(chosen) and completed_space.residual_norm() <= noise.epsilon(
                 completed_space
             ):
-                return candidates, completed
+                return completing, completed
+            if not problem.motion.smoothed:  # exact data: the points refined on the way are kept (as before); on
+                candidates = completing  # noisy data forward refines them for the tasks it adds (_largest_significant),
+            # which a completion not taken must not leave behind (mocap seed 0, random 035: right_screw -> right_grab +
+            # chest was not taken, but the point refined for it made {gaze, right_screw} 2.4x its noise, and separation)
     return candidates, None
 
 
