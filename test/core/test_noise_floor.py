@@ -313,11 +313,13 @@ def test_on_noisy_data_a_task_whose_motion_the_gazed_point_took_up_is_found(pool
     """Mocap random stack 006 (seed 1): {com, gaze}. With the gazed point fitted for {gaze} alone, CoM explains
     0.9 times its significance threshold, and the selection stopped at {gaze}, 1.41 times the expected noise
     (flagged). The set's residual is above the verdict's tolerance, so the selection goes on; measured with the
-    gazed point refined for {gaze, com}, as a gaze task's own gain is, CoM explains 1.4 times its threshold."""
+    gazed point refined for {gaze, com}, as a gaze task's own gain is, CoM explains 1.4 times its threshold. The
+    set was reached past one below ε that the verdict flagged, so it is not reported explained either."""
     motion = load_family("mocap").build(mocap_seed_1["random 006"], pool)
     result = recognize(motion.trajectory, pool)
     assert sorted(result.names) == sorted(motion.truth) == ["com", "gaze"]
-    assert result.explained
+    assert not result.explained
+    assert any("selected past a set" in w for w in result.warnings), result.warnings
 
 
 def test_on_noisy_data_a_significant_task_is_added_when_the_one_that_explains_most_is_not(pool: TaskPool, mocap_seed_1: dict):

@@ -133,6 +133,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         None if errors is None else errors.every(step),  # errors of the recorded samples, integrated on the coarse ones
     )
     chosen, coarse_candidates, separation = select(method, coarse, pool)
+    went_on = coarse.went_on_below_epsilon  # read now: the search for alternatives runs forward selection too
     if separation is not None:
         warnings.append(separation_warning(separation))
     alternatives: list[list[str]] = []
@@ -160,6 +161,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
         # on every sample. Not on the verdict alone: on noisy data a residual below ε but above the verdict's
         # tolerance (NoiseFloor.explains) stops any selection at the same set; it is flagged, not re-selected
         result = _selected_on_every_sample(result, full, pool, options, mask, data, warnings)
+    _flag_past_the_verdict(result, went_on, warnings)
     result.warnings[:0] = warnings
     result.alternatives = alternatives
     return result
@@ -176,6 +178,15 @@ def _masked(motion: Motion, reg: RegularisationColumns | None, errors: VelocityE
     warnings.append(bound_warning(bounded, robot))
     return (replace(motion, velocities=motion.velocities * mask), None if reg is None else reg.masked(mask),
             None if errors is None else errors.masked(mask), mask)
+
+
+def _flag_past_the_verdict(result: RecognitionResult, went_on: bool, warnings: list[str]) -> None:
+    """A set that forward selection reached by going on from one below ε that the verdict flagged (noisy data,
+    :func:`.robust.forward`) was selected to pass the verdict: it is not reported explained, with a warning."""
+    if went_on and result.explained:
+        result.explained = False
+        warnings.append("the tasks were selected past a set whose residual was below the noise floor's margin but above "
+                        "the noise: a task below the noise floor may be missing (not reported explained)")
 
 
 def _selected_on_every_sample(

@@ -47,6 +47,9 @@ class SelectionProblem:
         self.motion_norm = motion.motion_norm()
         self.noise = NoiseFloor.of(motion, epsilon, velocity_errors)
         self._base: RowSpace | None = None
+        # set by forward selection (.robust.forward) when it added a task to a set whose residual was below ε but
+        # above the verdict's tolerance (noisy data): the set it ends with was chosen to pass the verdict
+        self.went_on_below_epsilon = False
         self._spaces: dict[tuple[Candidate, ...], RowSpace] = {}
         self._without_each: dict[tuple[Candidate, ...], np.ndarray] = {}  # (:meth:`_moments_without_each`)
         # factorisations of the support and candidate rows (None: dependent rows), shared by the problems of one

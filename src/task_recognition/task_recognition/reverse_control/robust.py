@@ -73,7 +73,10 @@ def forward(
     """Add, while the motion is not explained (the verdict, :meth:`.NoiseFloor.explained`: on exact data the
     residual above ε; on noisy data also above the verdict's tolerance, below ε's margin), the task whose rows
     explain most of the residual (:func:`_largest_significant`). A set the verdict flags is no place to stop
-    while a significant task is left: mocap seed 1, random 006, {gaze} at 1.41x its expected noise, CoM left out."""
+    while a significant task is left: mocap seed 1, random 006, {gaze} at 1.41x its expected noise, CoM left out.
+    But a set so reached was selected to pass the verdict, which then is no independent check: the problem records
+    it (``went_on_below_epsilon``) and the result is flagged (mocap seed 2, random 029: {chest, gaze} at 1.93x, then
+    right_screw, and {chest, gaze, right_screw} at 1.24x with two_feet, 0.78x its threshold, missing)."""
     noise = problem.noise
     chosen = list(chosen)
     space = problem.space_of(candidates, chosen)
@@ -81,6 +84,7 @@ def forward(
         added = _largest_significant(problem, candidates, chosen, exclude, space)
         if added is None:
             break
+        problem.went_on_below_epsilon |= space.residual_norm() <= noise.epsilon(space)
         best, candidates, space = added
         chosen.append(best)
     return candidates, chosen
