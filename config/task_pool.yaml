@@ -18,3 +18,5 @@ regularisation:     # the posture task of real whole-body controllers (lowest le
   name: posture     # (zero allowed): accounted for in every analysis, reported as "regularisation", never a task
   type: posture
   references: [first_sample, half_sitting]
+servo_lag:          # the measured joints lag the commanded ones through position servos (reverse_control/servo_lag.py):
+  max_time_constant_s: 0.1   # bound of the slowest servo's time constant d/k = 2ζ√(I/k) [s]; 1/τ_max above every task gain

@@ -271,6 +271,29 @@ def test_a_minimum_jerk_gaze_is_found_as_gaze_not_as_head(pool: TaskPool):
     assert np.linalg.norm(np.asarray(gaze.gazed_point) - motion.truth_targets["gaze"][:3]) < 1e-3
 
 
+def test_a_gazed_point_refined_on_the_way_is_tried_again_before_the_selection_stops(pool: TaskPool):
+    """Seed 1, min-jerk motion 7 (both grabs and a gaze following a minimum-jerk reference): the exponential fit
+    puts the gazed point 4.4e6 m away and its image path is straight to 3e-9, so the refinement starts far off.
+    Pruning refines the point while trying head → gaze; it found the true point only on its last try (with the
+    servo lag in the fit), and the selection used to stop there: head, explained. A pruning pass that refines a
+    gazed point without changing the set runs again, and the substitution is made with the point it found."""
+    motion = load_family("min-jerk").build(MotionSpec("min-jerk", "min-jerk 007", 1, {"index": 7}), pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == ["gaze", "left_grab", "right_grab"] == sorted(motion.truth)
+    gaze = next(t for t in result.tasks if t.name == "gaze")
+    assert np.linalg.norm(np.asarray(gaze.gazed_point) - motion.truth_targets["gaze"][:3]) < 1e-3
+
+
+def test_a_gazed_point_refined_in_another_set_does_not_stand_for_the_estimate(pool: TaskPool):
+    """Seed 0, pink + limits motion 0 (truth chest, com, gaze and both grabs; joints at bounds): with the servo lag
+    in the fit, forward selection takes head; trying head → gaze without chest refines the gazed point to absorb
+    chest's motion (to (3.7, 39.7, 11.8) m), and every later try started from there: head kept, explained. The
+    refinement also starts from the first estimate, and the better point wins: the true set."""
+    motion = _bench_motion(pool, "pink+limits", 0)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == ["chest", "com", "gaze", "left_grab", "right_grab"] == sorted(motion.truth)
+
+
 def test_on_exact_data_the_verdict_is_epsilon_and_on_noisy_data_it_is_tighter():
     """``explains`` is ``residual <= ε`` when there is no noise (exact data: ε has no margin to tighten); with
     velocity noise, a residual below ε (twice the expected noise) but above 1.3 times the expected noise is not

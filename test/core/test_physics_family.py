@@ -91,3 +91,19 @@ def test_a_motion_explained_on_the_selection_samples_only_is_selected_again_on_e
     assert not result.explained
     warning = next(w for w in result.warnings if "separation" in w)
     assert "left unexplained" in warning and "undecided" not in warning
+
+
+def test_a_set_covering_the_pool_is_not_explained_by_the_servo_lag(pool):
+    """Nominal servos, seed 1, random 023: every pool task but `gaze`/`*_grab` (subsumed) spans all but a few
+    joint directions, and with the fitted servo lag it reaches the numerical floor of this smooth motion. The lag
+    must not make it explained: the acceptance at the floor leaves the lag out, so the set is chosen by
+    separation — the true one — and flagged."""
+    from task_recognition.reverse_control import recognize
+
+    family = load_family("physics-nominal")
+    spec = next(s for s in family.specs(24, 1) if s.name.endswith("random 023"))
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(t.name for t in result.tasks) == sorted(motion.truth) == ["com", "gaze", "two_feet"]
+    assert not result.explained and any("separation" in w for w in result.warnings)
+

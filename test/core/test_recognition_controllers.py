@@ -78,10 +78,11 @@ def test_stack_with_a_posture_level_is_recognised_and_its_gain_recovered(pool: T
 
 
 def test_regularisation_has_no_capacity_to_explain_a_missing_task(pool: TaskPool, config_dir):
-    """The posture's two global unknowns explain almost nothing of a task's motion: the true set without one of
-    its tasks stays far above the floor."""
+    """The posture's global unknowns explain almost nothing of a task's motion, and the servo lag's one bounded
+    unknown at most what its bound allows: along a missing task of gain λ (q̈ = −λ q̇), q̇ + τ q̈ keeps at least
+    (1 − τ_max λ)² of its energy. The true set without one of its tasks stays far above the floor."""
     scenarios = load_scenarios(config_dir / "scenarios.yaml")
-    run = simulate_scenario(scenarios["2a"], pool, scenarios)
+    run = simulate_scenario(scenarios["2a"], pool, scenarios)  # right_grab (gain 2.0), com, two_feet
     result = recognize(_trajectory(run, pool), pool)
     from task_recognition.motion import prepare_motion
     from task_recognition.reverse_control.kinematics import pool_kinematics
@@ -89,10 +90,17 @@ def test_regularisation_has_no_capacity_to_explain_a_missing_task(pool: TaskPool
     motion = prepare_motion(_trajectory(run, pool), pool.robot, pool.support.frame_id)
     kin = pool_kinematics(motion, pool)
     reg = regularisation_columns(motion, pool)
-    plain = RowSpace(motion.velocities, motion.weights_s).added(kin.support).added(kin.jacobians["com"])
-    regularised = RowSpace(motion.velocities, motion.weights_s, reg.columns, reg.upper).added(kin.support).added(kin.jacobians["com"])
-    assert regularised.residual_norm() > 0.9 * plain.residual_norm()
-    assert sorted(result.names) == ["com", "right_grab", "two_feet"]
+    assert reg.lag and reg.posture_columns == reg.columns.shape[2] - 1
+
+    def residual(columns, upper):
+        return RowSpace(motion.velocities, motion.weights_s, columns, upper).added(kin.support).added(kin.jacobians["com"]).residual_norm()
+
+    plain = residual(None, None)
+    posture = reg.posture_columns
+    assert residual(reg.columns[:, :, :posture], reg.upper[:posture]) > 0.9 * plain
+    keeps = (1.0 - pool.servo_lag.max_time_constant_s * 2.0) ** 2
+    assert residual(reg.columns, reg.upper) > 0.9 * keeps * plain
+    assert sorted(result.names) == ["com", "right_grab", "two_feet"] and result.explained
 
 
 def test_joints_locked_at_their_limits_do_not_make_the_recognizer_invent_tasks(pool: TaskPool):

@@ -15,6 +15,8 @@ File format::
       name: posture
       type: posture
       references: [first_sample, half_sitting]   # the first sample and/or named SRDF states
+    servo_lag:                    # optional: the joints lag the commanded ones through position servos
+      max_time_constant_s: 0.1    # bound of the slowest servo's time constant (reverse_control.servo_lag)
 
 ``type`` is one of :data:`task_recognition.tasks.TASK_TYPES`.
 """
@@ -25,9 +27,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .config import load_yaml, require
 from .errors import ConfigError, TaskRecognitionError
-from .robot import RobotModel, load_robot
+from .robot import RobotModel, load_robot, reflected_inertia
 from .tasks import TASK_TYPES, Task
 from .tasks.posture_task import PostureTask
 
@@ -64,6 +68,16 @@ class Regularisation:
     references: tuple[str, ...]
 
 
+@dataclass(frozen=True)
+class ServoLag:
+    """The servo lag the analysis accounts for (:mod:`.reverse_control.servo_lag`): the measured joints follow
+    the commanded ones through position servos whose time constant is at most ``max_time_constant_s`` (the
+    servo of the largest reflected inertia; the others scale with the square root of theirs)."""
+
+    max_time_constant_s: float
+    profile: np.ndarray  # (nv,) s_j = √(I_j / I_max) of each driven joint's reflected inertia I_j, 0 elsewhere
+
+
 @dataclass
 class TaskPool:
     """The robot, its support constraint, the candidate tasks (in file order) and the optional regularisation."""
@@ -73,6 +87,7 @@ class TaskPool:
     tasks: list[Task]
     source: str
     regularisation: Regularisation | None = None
+    servo_lag: ServoLag | None = None
 
     @property
     def names(self) -> list[str]:
@@ -127,7 +142,36 @@ def load_pool(path: str | Path, robot: RobotModel | None = None) -> TaskPool:
     if regularisation is not None and regularisation.name in names:
         msg = f"{where}: regularisation {regularisation.name!r} has the name of a task"
         raise ConfigError(msg)
-    return TaskPool(robot=robot, support=support, tasks=tasks, source=where, regularisation=regularisation)
+    servo_lag = _servo_lag(doc.get("servo_lag"), robot, f"{where} servo_lag")
+    return TaskPool(robot=robot, support=support, tasks=tasks, source=where, regularisation=regularisation,
+                    servo_lag=servo_lag)
+
+
+def _servo_lag(spec: Any, robot: RobotModel, where: str) -> ServoLag | None:
+    """The ``servo_lag:`` entry (absent: None): ``{max_time_constant_s: τ_max > 0}``, with the time-constant
+    profile of the robot's servos (:func:`servo_profile`)."""
+    if spec is None:
+        return None
+    if not isinstance(spec, dict) or set(spec) != {"max_time_constant_s"}:
+        msg = f"{where}: must be a mapping with the one key max_time_constant_s, got {spec!r}"
+        raise ConfigError(msg)
+    value = spec["max_time_constant_s"]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < float(value) < float("inf"):
+        msg = f"{where}: max_time_constant_s must be a number > 0 [s], got {value!r}"
+        raise ConfigError(msg)
+    return ServoLag(float(value), servo_profile(robot))
+
+
+def servo_profile(robot: RobotModel) -> np.ndarray:
+    """s_j = √(I_j / I_max) (nv,) for each driven joint (I_j its reflected inertia, :func:`reflected_inertia`
+    with the robot's SRDF), 0 for the free flyer and the locked joints (no servo): the time constants of servos
+    of one stiffness and damping ratio, relative to the slowest one's (:mod:`.reverse_control.servo_lag`)."""
+    driven = robot.controlled_mask > 0.0
+    if robot.free_flyer:
+        driven[:6] = False
+    inertia = reflected_inertia(robot, robot.srdf_path)
+    profile = np.where(driven, np.sqrt(np.maximum(inertia, 0.0)), 0.0)
+    return profile / max(float(np.max(profile)), 1e-300)
 
 
 def _regularisation(spec: Any, robot: RobotModel, where: str) -> Regularisation | None:

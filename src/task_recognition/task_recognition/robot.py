@@ -61,6 +61,7 @@ class RobotModel:
     actuated_joints: list[str] = field(default_factory=list)
     controlled_mask: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (nv,) 1 where the joint is driven
     urdf_path: Path | None = None  # the URDF file (its visual meshes are drawn by the HTML report)
+    srdf_path: Path | None = None  # the SRDF file (reference configurations, rotor parameters), if any
 
     def __post_init__(self) -> None:
         first = 2 if self.free_flyer else 1
@@ -147,6 +148,7 @@ def load_robot(path: str | Path) -> RobotModel:
         raise ModelError(msg) from err
     q_ref = pin.neutral(model)
     ref_name = doc.get("reference_configuration")
+    srdf = None
     if doc.get("srdf"):
         srdf = resolve_path(str(doc["srdf"]), path.parent)
         try:
@@ -166,5 +168,26 @@ def load_robot(path: str | Path) -> RobotModel:
         raise ConfigError(msg)
     return RobotModel(
         model=model, q_reference=q_ref, free_flyer=free_flyer, source=str(urdf.name), locked_joints=[str(n) for n in locked],
-        urdf_path=urdf,
+        urdf_path=urdf, srdf_path=srdf,
     )
+
+
+def rotor_armature(robot: RobotModel, srdf: Path | None) -> np.ndarray:
+    """Reflected rotor inertia I_rotor · N² per velocity index (nv,) from the SRDF's ``rotor_params`` (zeros
+    without an SRDF)."""
+    model = robot.model.copy()
+    if srdf is None:
+        return np.zeros(model.nv)
+    try:
+        pin.loadRotorParameters(model, str(srdf), False)
+    except Exception as err:  # pinocchio raises bare RuntimeError / ValueError
+        msg = f"cannot read rotor parameters from {srdf}: {err}"
+        raise ConfigError(msg) from err
+    return np.asarray(model.rotorInertia) * np.asarray(model.rotorGearRatio) ** 2
+
+
+def reflected_inertia(robot: RobotModel, srdf: Path | None) -> np.ndarray:
+    """Each joint's reflected inertia (nv,): the joint-space inertia's diagonal at the reference configuration
+    (pinocchio CRBA) plus the rotor armature of ``srdf`` (:func:`rotor_armature`)."""
+    model = robot.model
+    return np.diag(pin.crba(model, model.createData(), robot.q_reference)) + rotor_armature(robot, srdf)

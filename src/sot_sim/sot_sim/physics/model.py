@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from task_recognition.errors import ConfigError
-from task_recognition.robot import RobotModel
+from task_recognition.robot import RobotModel, rotor_armature
 
 from .settings import PhysicsSetup
 
@@ -47,21 +47,6 @@ def mujoco_urdf(setup: PhysicsSetup) -> str:
     options = ET.SubElement(root, "mujoco")
     ET.SubElement(options, "compiler", {"fusestatic": "false", "discardvisual": "true", "balanceinertia": "true"})
     return ET.tostring(root, encoding="unicode")
-
-
-def rotor_armature(robot: RobotModel, srdf: Path | None) -> np.ndarray:
-    """Reflected rotor inertia I_rotor · N² per velocity index (nv,) from the SRDF's ``rotor_params``."""
-    model = robot.model.copy()
-    if srdf is None:
-        return np.zeros(model.nv)
-    try:
-        pin.loadRotorParameters(model, str(srdf), False)
-    except Exception as err:  # pinocchio raises bare RuntimeError
-        msg = f"cannot read rotor parameters from {srdf}: {err}"
-        raise ConfigError(msg) from err
-    return np.asarray(model.rotorInertia) * np.asarray(model.rotorGearRatio) ** 2
-
-
 
 
 def compile_model(robot: RobotModel, setup: PhysicsSetup):

@@ -10,10 +10,10 @@ import numpy as np
 import pinocchio as pin
 
 from task_recognition.errors import ConfigError
-from task_recognition.robot import RobotModel
+from task_recognition.robot import RobotModel, reflected_inertia
 from task_recognition.trajectory import JointTrajectory
 
-from .model import FLOOR, compile_model, mujoco_to_xyzquat, rotor_armature, xyzquat_to_mujoco
+from .model import FLOOR, compile_model, mujoco_to_xyzquat, xyzquat_to_mujoco
 from .settings import PhysicsSetup, ServoSettings, joint_group
 
 if TYPE_CHECKING:
@@ -91,8 +91,7 @@ class PhysicsSimulator:
         self.sole_frame_ids = [robot.frame_id(f) for f in self.SOLE_FRAMES]
         self._pdata = robot.model.createData()
         # reflected inertia of each joint at the reference posture: M_ii (pinocchio CRBA) + rotor armature
-        mass = pin.crba(robot.model, self._pdata, robot.q_reference)
-        self.reflected_inertia = (np.diag(mass) + rotor_armature(robot, setup.srdf))[self.pin_v_index]
+        self.reflected_inertia = reflected_inertia(robot, setup.srdf)[self.pin_v_index]
 
     # ------------------------------------------------------------------------------------------- servos
 

@@ -36,6 +36,7 @@ class Candidates:
 
     tasks: dict[str, Candidate]
     gaze_points: dict[str, np.ndarray]  # (3,) world [m] per gaze task
+    estimates: dict[str, np.ndarray] | None = None  # the points first estimated (:func:`build_candidates`' ones)
 
     def __getitem__(self, name: str) -> Candidate:
         return self.tasks[name]
@@ -58,7 +59,12 @@ class Candidates:
         jac = kin.gaze_jacobian(name, point)
         old = self.tasks[name]
         changed = Candidate(name, jac, np.einsum("tkn,tn->tk", jac, motion.velocities), old.eta)
-        return Candidates({**self.tasks, name: changed}, {**self.gaze_points, name: point})
+        return Candidates({**self.tasks, name: changed}, {**self.gaze_points, name: point}, self.estimates)
+
+    def estimate(self, name: str) -> np.ndarray | None:
+        """The point first estimated for gaze task ``name`` when it is no longer the one it looks at (else None)."""
+        first = (self.estimates or {}).get(name)
+        return None if first is None or np.array_equal(first, self.gaze_points[name]) else first
 
 
 def build_candidates(kin: PoolKinematics, motion: Motion, gaze_points: dict[str, np.ndarray]) -> Candidates:
@@ -77,4 +83,4 @@ def build_candidates(kin: PoolKinematics, motion: Motion, gaze_points: dict[str,
         capacity = float(np.sum(motion.weights_s * jac_sq * qdot_sq))
         noise = per_dof * float(np.mean(jac_sq))
         out[name] = Candidate(name, jac, edot, noise + NEAR_ZERO_MOTION * capacity + 1e-300)
-    return Candidates(out, dict(gaze_points))
+    return Candidates(out, dict(gaze_points), dict(gaze_points))

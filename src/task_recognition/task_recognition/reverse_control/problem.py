@@ -22,6 +22,7 @@ from .factorisation import (
     stack_fit,
 )
 from .row_space import RowSpace
+from .servo_lag import residual_without_lag
 
 
 class SelectionProblem:
@@ -69,6 +70,14 @@ class SelectionProblem:
             regressors, upper = (None, None) if reg is None else (reg.columns, reg.upper)
             self._base = RowSpace(self.motion.velocities, self.weights, regressors, upper).added(self.kin.support)
         return self._base
+
+    def floor_residual(self, space: RowSpace) -> float:
+        """The residual of ``space`` that the noise floor accepts a set on: without the servo lag's column
+        (:func:`.servo_lag.residual_without_lag`)."""
+        reg = self.regularisation
+        if reg is None or not reg.lag:
+            return space.residual_norm()
+        return residual_without_lag(space.moments, reg.upper, True)
 
     def space_of(self, candidates: Candidates, names: list[str]) -> RowSpace:
         """Row space of the support and the tasks ``names`` of ``candidates`` (in that order; memoised per prefix)."""

@@ -21,44 +21,66 @@ states) lets the data say which reference is pulled toward.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..configuration import Configuration
 from ..motion import Motion
 from ..pool import FIRST_SAMPLE, Regularisation, TaskPool
+from .servo_lag import lag_column
 
 SAME_POSTURE_RAD = 1e-9  # a named reference this close to the first sample is the same reference
 
 
 @dataclass(frozen=True)
 class RegularisationColumns:
-    """Regressors D (T, nv, m) of the regularisation along a motion, their bounds and what each one is.
+    """Global regressors D (T, nv, m) along a motion, their bounds and what each one is: the posture's, then
+    the servo lag's (:mod:`.servo_lag`).
 
-    Column 0 is F (θ ∈ [0, 1]); columns 1.. are −J_pᵀ e_p for each reference (gain λ ≥ 0)."""
+    With a posture (``name`` not None), column 0 is F (θ ∈ [0, 1]) and columns 1.. are −J_pᵀ e_p for each
+    reference (gain λ ≥ 0); with ``lag``, the last column is −S q̈ (time constant τ ∈ [0, τ_max])."""
 
-    name: str
+    name: str | None
     columns: np.ndarray  # (T, nv, m)
     upper: np.ndarray  # (m,)
     references: tuple[str, ...]  # one per posture column (columns 1..)
+    lag: bool = False
+
+    @property
+    def posture_columns(self) -> int:
+        """How many of the columns are the posture's (F and one per reference; 0 without a posture)."""
+        return 0 if self.name is None else 1 + len(self.references)
 
     def every(self, step: int) -> "RegularisationColumns":
         """Every ``step``-th sample (see :meth:`Motion.every`)."""
         if step <= 1:
             return self
-        return RegularisationColumns(self.name, self.columns[::step], self.upper, self.references)
+        return replace(self, columns=self.columns[::step])
 
     def masked(self, mask: np.ndarray) -> "RegularisationColumns":
         """The columns with the coordinates ``mask`` (T, nv) zeroes removed (joints at a bound)."""
-        return RegularisationColumns(self.name, self.columns * mask[:, :, None], self.upper, self.references)
+        return replace(self, columns=self.columns * mask[:, :, None])
 
 
 def regularisation_columns(motion: Motion, pool: TaskPool) -> RegularisationColumns | None:
-    """The regressors of ``pool``'s regularisation along ``motion`` (None if the pool declares none)."""
+    """The regressors of ``pool``'s regularisation and servo lag along ``motion`` (None if it declares neither)."""
     reg: Regularisation | None = pool.regularisation
-    if reg is None:
+    columns, upper, references = [], [], []
+    if reg is not None:
+        columns, references = _posture_columns(motion, pool, reg)
+        upper = [1.0] + [np.inf] * len(references)
+    if pool.servo_lag is not None:
+        columns.append(lag_column(motion, pool.servo_lag.profile))
+        upper.append(pool.servo_lag.max_time_constant_s)
+    if not columns:
         return None
+    return RegularisationColumns(None if reg is None else reg.name, np.stack(columns, axis=2), np.array(upper),
+                                 tuple(references), lag=pool.servo_lag is not None)
+
+
+def _posture_columns(motion: Motion, pool: TaskPool, reg: Regularisation) -> tuple[list[np.ndarray], list[str]]:
+    """F and −J_pᵀ e_p for each distinct reference posture (T, nv), and the references' names."""
     robot = pool.robot
     conf = Configuration(robot, motion.configurations[0])
     jac = reg.task.compute_jacobian(conf)  # constant: a selection of joint coordinates
@@ -72,14 +94,13 @@ def regularisation_columns(motion: Motion, pool: TaskPool) -> RegularisationColu
         seen.append(target)
         columns.append(-(q_a - target) @ jac)  # −J_pᵀ e_p (T, nv)
         references.append(ref)
-    upper = np.array([1.0] + [np.inf] * len(references))
-    return RegularisationColumns(reg.name, np.stack(columns, axis=2), upper, tuple(references))
+    return columns, references
 
 
 def describe(columns: RegularisationColumns, coefficients: np.ndarray, contribution: float) -> dict:
     """The JSON ``regularisation`` entry: the posture reference pulled toward most and its gain [1/s], and the
-    share of ∫‖q̇‖² dt the regularisation explains."""
-    gains = coefficients[1:]
+    share of ∫‖q̇‖² dt the regularisation explains (``coefficients``: θ, then the posture gains, then any others)."""
+    gains = coefficients[1:columns.posture_columns]
     k = int(np.argmax(gains)) if gains.size else 0
     return {
         "name": columns.name,

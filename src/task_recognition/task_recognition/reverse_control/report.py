@@ -15,6 +15,7 @@ from .problem import SelectionProblem
 from .regularisation import describe
 from .factorisation import StackFit
 from .row_space import regularised_residual
+from .servo_lag import residual_without_lag
 
 
 def report(
@@ -62,7 +63,7 @@ def report(
         samples=motion.n_samples,
         duration_s=motion.duration_s,
         first_iteration_fits=fits_for_plot,
-        explained=problem.noise.explains(norms[-1], stack.complement_noise, discretisation),
+        explained=problem.noise.explains(_floor_residual(problem, stack), stack.complement_noise, discretisation),
         regularisation=_regularisation(problem, stack),
     )
 
@@ -73,15 +74,42 @@ def _own_fit(motion: Motion, candidate: Candidate) -> BehaviourFit:
 
 
 def _regularisation(problem: SelectionProblem, stack: StackFit) -> dict | None:
-    """The regularisation entry when the posture explains a significant part of the motion (else None)."""
+    """The regularisation entry when the posture or the servo lag explains a significant part of the motion (else
+    None): the posture's (:func:`.regularisation.describe`), with a ``servo_lag`` entry (the fitted time constant
+    of the slowest servo [s] and the share it explains, :mod:`.servo_lag`) when the lag is significant."""
     reg, coefficients = problem.regularisation, stack.coefficients
-    if reg is None or coefficients.size < 2 or not np.any(coefficients[1:] > 0.0):
+    if reg is None:
         return None
-    without = regularised_residual(stack.moments[:2, :2], reg.upper[:1])[0]  # the posture's columns left out
-    contribution = without - stack.residual_norms[-1]
-    if not problem.noise.significant(contribution, 1):
-        return None
-    return describe(reg, coefficients, contribution / problem.motion_norm)
+    m = coefficients.size
+    entry = None
+    posture = reg.posture_columns
+    if posture >= 2 and np.any(coefficients[1:posture] > 0.0):
+        # the posture's reference columns left out (θ and the lag kept)
+        contribution = _without(stack, reg.upper, [k for k in range(m) if k == 0 or k >= posture])
+        if problem.noise.significant(contribution, 1):
+            entry = describe(reg, coefficients, contribution / problem.motion_norm)
+    if reg.lag and coefficients[-1] > 0.0:
+        contribution = _without(stack, reg.upper, list(range(m - 1)))
+        if problem.noise.significant(contribution, 1):
+            entry = dict(entry or {})
+            entry["servo_lag"] = {"time_constant_s": float(coefficients[-1]), "share": float(contribution / problem.motion_norm)}
+    return entry
+
+
+def _floor_residual(problem: SelectionProblem, stack: StackFit) -> float:
+    """The final residual without the servo lag's column (:func:`.servo_lag.residual_without_lag`): a motion
+    explained only through a fitted lag is not explained."""
+    reg = problem.regularisation
+    if reg is None or not reg.lag:
+        return stack.residual_norms[-1]
+    return residual_without_lag(stack.moments, reg.upper, True)
+
+
+def _without(stack: StackFit, upper: np.ndarray, kept: list[int]) -> float:
+    """What the regressors not in ``kept`` (indices of the coefficients) explain beyond the others."""
+    index = np.array([0] + [1 + k for k in kept])
+    without = regularised_residual(stack.moments[np.ix_(index, index)], upper[kept])[0]
+    return without - stack.residual_norms[-1]
 
 
 def _detected(

@@ -24,6 +24,10 @@ from .problem import SelectionProblem
 from .row_space import RowSpace
 from .separation import Separation, refined_space, select_by_separation
 
+# A pruning pass that changes no task but refines a gazed point (while trying a substitution) runs again, up to
+# this many times: the refined point is a better start for the next try (min-jerk seed 1 #007: head → gaze)
+REFINED_PRUNING_REPEATS = 2
+
 
 def select_robust(
     problem: SelectionProblem, pool: TaskPool, candidates: Candidates
@@ -36,7 +40,7 @@ def select_robust(
     """
     chosen, candidates = fixed_point(problem, pool, candidates)
     space = problem.space_of(candidates, chosen)
-    if not chosen or space.residual_norm() <= problem.noise.epsilon(space):
+    if not chosen or problem.floor_residual(space) <= problem.noise.epsilon(space):  # the servo lag left out
         return chosen, candidates, None
     separation = select_by_separation(problem, pool, candidates, chosen)
     return separation.names, separation.candidates, separation
@@ -54,11 +58,14 @@ def fixed_point(
         candidates, chosen = forward(problem, candidates, chosen)
         if settled is not None and settled[0] is candidates and settled[1] == chosen:
             return chosen, candidates  # forward added nothing: pruning (deterministic) would find nothing again
-        changed = False
+        changed, repeats = False, 0
         while True:
             before = candidates
             candidates, pruned = prune_once(problem, pool, candidates, chosen)
             if pruned is None:
+                if candidates is not before and repeats < REFINED_PRUNING_REPEATS:
+                    repeats += 1  # it refined a gazed point without using it: the refined point may allow a step
+                    continue
                 settled = (before, list(chosen)) if candidates is before else None
                 break
             chosen, changed = pruned, True
@@ -205,6 +212,14 @@ def space_with(
     others = problem.space_of(candidates, [n for n in names if n != added])
     current = others.added(candidates[added].jacobian)
     point = refine_gaze_point(problem.kin, added, candidates.gaze_points[added], others, current)
+    first = candidates.estimate(added)
+    if first is not None:  # refined in another set, the point may have left the true one: also from the estimate
+        best = current if point is None else others.added(problem.kin.gaze_jacobian(added, point))
+        start = others.added(problem.kin.gaze_jacobian(added, first))
+        other = refine_gaze_point(problem.kin, added, first, others, start)
+        other = first if other is None else other
+        if others.added(problem.kin.gaze_jacobian(added, other)).residual_norm() < best.residual_norm():
+            point = other
     if point is None:
         return candidates, current
     candidates = candidates.with_gaze_point(added, point, problem.kin, problem.motion)
