@@ -107,3 +107,20 @@ def test_a_set_covering_the_pool_is_not_explained_by_the_servo_lag(pool):
     assert sorted(t.name for t in result.tasks) == sorted(motion.truth) == ["com", "gaze", "two_feet"]
     assert not result.explained and any("separation" in w for w in result.warnings)
 
+
+def test_a_set_covering_the_pool_is_never_accepted_at_the_numerical_floor(pool):
+    """Stiff servos, seed 1, random 035 (truth {com, two_feet}): forward selection and pruning end at the six-task
+    set that covers the pool ({chest, com, head, left_screw, right_screw, two_feet}, every other task subsumed),
+    explained to 2·10⁻⁷ of the motion, below the numerical floor (1e-6): its rows span all but a few joint
+    directions, so reaching the floor says nothing of it. It is not accepted there: the set is chosen by
+    separation — the true one — and flagged."""
+    from task_recognition.reverse_control import recognize
+
+    family = load_family("physics-stiff")
+    spec = next(s for s in family.specs(36, 1) if s.name.endswith("random 035"))
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(t.name for t in result.tasks) == sorted(motion.truth) == ["com", "two_feet"]
+    assert not result.explained
+    warning = next(w for w in result.warnings if "separation" in w)
+    assert "left unexplained" in warning and "undecided" not in warning

@@ -12,7 +12,10 @@ take (:meth:`.NoiseFloor.errors_taken`).
 Whenever a gaze task enters a set, its gazed point is refined for that set (:func:`refine_gaze_point`): every
 step takes the :class:`Candidates` it works on and returns the ones it leaves, refined points included.
 When that fixed point does not explain the motion to its noise floor (structured model error: servo lag,
-compliant feet), the set is chosen by separation instead (:mod:`.separation`).
+compliant feet), the set is chosen by separation instead (:mod:`.separation`) — and so it is when the fixed
+point covers the pool (every pool task in it or subsumed by one of it): its rows span all but a few joint
+directions, so reaching the floor says nothing of it (stiff servos seed 1 random 035, truth {com, two_feet}: the
+six-task covering set at 2·10⁻⁷ of the motion, below the numerical floor).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from .candidates import Candidates
 from .gaze_point import refine_gaze_point
 from .problem import SelectionProblem
 from .row_space import RowSpace
-from .separation import Separation, refined_space, select_by_separation
+from .separation import Separation, covers_pool, refined_space, select_by_separation
 
 # A pruning pass that changes no task but refines a gazed point (while trying a substitution) runs again, up to
 # this many times: the refined point is a better start for the next try (min-jerk seed 1 #007: head → gaze)
@@ -33,14 +36,16 @@ def select_robust(
     problem: SelectionProblem, pool: TaskPool, candidates: Candidates
 ) -> tuple[list[str], Candidates, Separation | None]:
     """Forward selection by explained motion, then backward pruning and substitution, repeated to a fixed point;
-    if that leaves the motion above its noise floor, the set of largest separation (:mod:`.separation`).
+    if that leaves the motion above its noise floor, or covers the pool, the set of largest separation
+    (:mod:`.separation`).
 
     Returns the selected names (in selection order), the candidates with the gazed points refined on the way,
     and the separation (None when the motion is explained to its noise floor).
     """
     chosen, candidates = fixed_point(problem, pool, candidates)
     space = problem.space_of(candidates, chosen)
-    if not chosen or problem.floor_residual(space) <= problem.noise.epsilon(space):  # the servo lag left out
+    at_floor = problem.floor_residual(space) <= problem.noise.epsilon(space)  # the servo lag left out
+    if not chosen or (at_floor and not covers_pool(pool, candidates, chosen)):
         return chosen, candidates, None
     separation = select_by_separation(problem, pool, candidates, chosen)
     return separation.names, separation.candidates, separation

@@ -19,7 +19,8 @@ on the path has a separation
 (R the residual ∫‖P q̇‖² dt, ε the noise floor): how far the weakest piece of the explanation stands above
 everything the explanation leaves unexplained (which bounds what any excluded task could still explain). The
 selection is the set of largest ρ. A set that holds every pool task or one subsuming it cannot be tested
-against any excluded explanation and is not chosen this way (only the noise floor can accept it). The result
+against any excluded explanation and is not chosen this way (nor accepted at the noise floor: its rows span
+all but a few joint directions, see :func:`.robust.select_robust`). The result
 is never reported as explained (its residual is above ε), and the separation is reported with it; below
 :data:`MIN_SEPARATION` the set is reported as undecided.
 """
