@@ -106,3 +106,22 @@ def test_a_lagged_motion_is_recognised_and_never_explained_by_the_lag(pool: Task
     assert sorted(result.names) == ["com", "right_grab", "two_feet"]
     assert not result.explained
     assert result.regularisation["servo_lag"]["time_constant_s"] == pytest.approx(LAG_S, rel=0.1)
+
+
+def test_the_lag_is_fitted_on_exact_data_only(pool: TaskPool, run_2a):
+    """On smoothed (noisy) data q̈ is the second derivative of the measurement noise: the lag's column is not
+    among the regressors there (mocap 2 mm seed 1, paper motion 1: +chest reported explained with it), while the
+    same motion without noise has it, as the last column."""
+    trajectory = run_2a.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
+    exact = prepare_motion(trajectory, pool.robot, pool.support.frame_id)
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 2e-3, trajectory.positions.shape)
+    noisy_trajectory = replace(trajectory, positions=trajectory.positions + noise)
+    noisy = prepare_motion(noisy_trajectory, pool.robot, pool.support.frame_id)
+    assert not exact.smoothed and noisy.smoothed
+    with_lag, without = regularisation_columns(exact, pool), regularisation_columns(noisy, pool)
+    assert with_lag.lag and not without.lag
+    # the posture's columns: F and one per distinct reference; the lag's, last, bounded by τ_max
+    assert without.columns.shape[2] == len(without.upper) == 1 + len(without.references)
+    assert with_lag.columns.shape[2] == len(with_lag.upper) == 2 + len(with_lag.references)
+    assert with_lag.upper[-1] == pool.servo_lag.max_time_constant_s

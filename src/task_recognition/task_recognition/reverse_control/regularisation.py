@@ -64,19 +64,23 @@ class RegularisationColumns:
 
 
 def regularisation_columns(motion: Motion, pool: TaskPool) -> RegularisationColumns | None:
-    """The regressors of ``pool``'s regularisation and servo lag along ``motion`` (None if it declares neither)."""
+    """The regressors of ``pool``'s regularisation and servo lag (exact data only) along ``motion`` (None if neither)."""
     reg: Regularisation | None = pool.regularisation
     columns, upper, references = [], [], []
     if reg is not None:
         columns, references = _posture_columns(motion, pool, reg)
         upper = [1.0] + [np.inf] * len(references)
-    if pool.servo_lag is not None:
+    # The lag is fitted on exact data only: on smoothed (noisy) data its q̈ is the second derivative of the
+    # measurement noise, and the bounded column is capacity fitted to that noise (mocap 2 mm seed 1, paper motion 1:
+    # {+chest} reported explained with it, the true set without it).
+    lag = pool.servo_lag is not None and not motion.smoothed
+    if lag:
         columns.append(lag_column(motion, pool.servo_lag.profile))
         upper.append(pool.servo_lag.max_time_constant_s)
     if not columns:
         return None
     return RegularisationColumns(None if reg is None else reg.name, np.stack(columns, axis=2), np.array(upper),
-                                 tuple(references), lag=pool.servo_lag is not None)
+                                 tuple(references), lag=lag)
 
 
 def _posture_columns(motion: Motion, pool: TaskPool, reg: Regularisation) -> tuple[list[np.ndarray], list[str]]:
