@@ -14,7 +14,8 @@ from task_recognition.reverse_control.factorisation import (
     RowFactorisation,
     fit_columns,
     lower_triangular_inverse,
-    residuals_without_each,
+    moments_without_each,
+    residuals_from,
 )
 from task_recognition.reverse_control.gaze_point import least_squares_lm
 from task_recognition.reverse_control.row_space import RowSpace
@@ -83,7 +84,8 @@ def test_residual_and_error_fields_without_each_block_equal_those_of_row_spaces_
     blocks = [rng.normal(size=(samples, k, nv)) for k in (3, 2, 3, 1)]
     velocities, weights = rng.normal(size=(samples, nv)), rng.uniform(0.5, 1.5, samples)
     errors = rng.normal(size=(2, samples, nv))
-    values, outside = residuals_without_each(RowFactorisation.of(blocks), fit_columns(velocities, None, errors), weights)
+    moments = moments_without_each(RowFactorisation.of(blocks), fit_columns(velocities, None, errors), weights)
+    values, outside = residuals_from(moments)
     for i in range(1, len(blocks)):
         space = RowSpace(velocities, weights)
         for block in blocks[:i] + blocks[i + 1:]:

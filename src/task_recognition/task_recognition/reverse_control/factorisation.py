@@ -2,7 +2,7 @@
 the row spaces of :mod:`.row_space` would give by one row space per prefix or per removal (eq. 4): the report's
 residuals after each prefix (:func:`stack_fit`), the motion only each task explains (:func:`unique_contributions`,
 :func:`sample_contributions`) and the residual and error fields left without each task
-(:func:`residuals_without_each`). Rows are scaled to unit norm; G = L Lᵀ their Gram matrix.
+(:func:`residuals_from`). Rows are scaled to unit norm; G = L Lᵀ their Gram matrix.
 """
 
 from __future__ import annotations
@@ -138,18 +138,13 @@ def contributions_from(moments: np.ndarray, upper: np.ndarray | None = None) -> 
     return (values[1:] - values[0]).tolist()
 
 
-def residuals_without_each(rows: "RowFactorisation", columns: np.ndarray, weights: np.ndarray,
-                           upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """For each block of ``rows`` after the first, with only that block removed (projector P'): the residual
-    ∫‖P' (q̇ − D c)‖² dt (n,) and, for each of the K velocity-error fields e after q̇ and the regressors D in
-    ``columns`` (:func:`fit_columns`), Σ_t w_t ‖P' e_t‖² (n, K) — what :meth:`NoiseFloor.outside` gives on the
-    row space of the set without that block. From the one factorisation, as :func:`unique_contributions` (the
-    error fields are columns of the moments too); ``upper`` bounds the regressors' coefficients."""
-    return residuals_from(moments_without_each(rows, columns, weights), upper)
-
-
 def residuals_from(moments: np.ndarray, upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`residuals_without_each` from the :func:`moments_without_each` of the columns (:func:`fit_columns`)."""
+    """For each block of the rows after the first, with only that block removed (projector P'): the residual
+    ∫‖P' (q̇ − D c)‖² dt (n,) and, for each of the K velocity-error fields e after q̇ and the regressors D in the
+    columns (:func:`fit_columns`), Σ_t w_t ‖P' e_t‖² (n, K) — what :meth:`NoiseFloor.outside` gives on the row
+    space of the set without that block. From ``moments``, the :func:`moments_without_each` of those columns (the
+    one factorisation, as :func:`unique_contributions`: the error fields are columns of the moments too);
+    ``upper`` bounds the regressors' coefficients."""
     c = 1 + (0 if upper is None else len(upper))
     without = moments[1:]
     values = regularised_residuals(np.ascontiguousarray(without[:, :c, :c]), upper)[0]

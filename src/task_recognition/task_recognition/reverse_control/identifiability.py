@@ -68,6 +68,7 @@ from .problem import SelectionProblem
 from .regularisation import RegularisationColumns
 from .robust import fixed_point, forward
 from .row_space import RANK_TOLERANCE
+from .separation import covers
 
 
 @dataclass(frozen=True)
@@ -149,7 +150,7 @@ def alternative_sets(
         space = problem.space_of(alt_candidates, alt)
         if alt and set(alt) not in [set(names) for names, _ in found] and space.residual_norm() <= problem.noise.epsilon(space):
             found.append((alt, alt_candidates))
-    decides = all(_covers(pool, names, chosen) for names, _ in found)  # the masked motion alone decides
+    decides = all(covers(pool, names, chosen) for names, _ in found)  # the masked motion alone decides
     if sides is not None and not decides:  # it does not: the sides do (module docstring)
         held = [(names, sides.held(problem, found_candidates, names)) for names, found_candidates in found]
         found = [(names, held_candidates) for names, held_candidates in held if held_candidates is not None] or (
@@ -157,7 +158,7 @@ def alternative_sets(
     best, best_candidates = min(found, key=lambda entry: entry[1].dims(entry[0]))  # the first among equals
     if best is not chosen:
         best_candidates = _merged(candidates, best_candidates)
-    others = [sorted(names) for names, _ in found if names is not best and not _covers(pool, names, best)]
+    others = [sorted(names) for names, _ in found if names is not best and not covers(pool, names, best)]
     return best, best_candidates, others
 
 
@@ -224,11 +225,6 @@ def _without(candidates: Candidates, name: str) -> Candidates:
     """The candidates without task ``name``."""
     return Candidates({n: c for n, c in candidates.tasks.items() if n != name},
                       {n: p for n, p in candidates.gaze_points.items() if n != name})
-
-
-def _covers(pool: TaskPool, names: list[str], reported: list[str]) -> bool:
-    """Whether the set ``names`` holds every task of ``reported`` or a task that subsumes it."""
-    return all(r in names or any(r in pool.subsumed_by(n) for n in names) for r in reported)
 
 
 def _merged(candidates: Candidates, alternative: Candidates) -> Candidates:

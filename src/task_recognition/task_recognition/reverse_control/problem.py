@@ -71,13 +71,15 @@ class SelectionProblem:
             self._base = RowSpace(self.motion.velocities, self.weights, regressors, upper).added(self.kin.support)
         return self._base
 
-    def floor_residual(self, space: RowSpace) -> float:
-        """The residual of ``space`` that the noise floor accepts a set on: without the servo lag's column
-        (:func:`.servo_lag.residual_without_lag`)."""
+    def floor_residual(self, residual: float, moments: np.ndarray) -> float:
+        """The residual that the noise floor accepts a set on: ``residual`` (of a row space or of the report's
+        stack fit, ``moments`` its moments of [P q̇, P D]) without the servo lag's column when the regressors have
+        it (:func:`.servo_lag.residual_without_lag`). A motion explained only through a fitted lag is not
+        explained."""
         reg = self.regularisation
         if reg is None or not reg.lag:
-            return space.residual_norm()
-        return residual_without_lag(space.moments, reg.upper, True)
+            return residual
+        return residual_without_lag(moments, reg.upper)
 
     def space_of(self, candidates: Candidates, names: list[str]) -> RowSpace:
         """Row space of the support and the tasks ``names`` of ``candidates`` (in that order; memoised per prefix)."""

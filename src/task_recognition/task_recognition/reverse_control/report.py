@@ -15,7 +15,6 @@ from .problem import SelectionProblem
 from .regularisation import describe
 from .factorisation import StackFit
 from .row_space import regularised_residual
-from .servo_lag import residual_without_lag
 
 
 def report(
@@ -63,7 +62,8 @@ def report(
         samples=motion.n_samples,
         duration_s=motion.duration_s,
         first_iteration_fits=fits_for_plot,
-        explained=problem.noise.explains(_floor_residual(problem, stack), stack.complement_noise, discretisation),
+        explained=problem.noise.explains(problem.floor_residual(norms[-1], stack.moments), stack.complement_noise,
+                                          discretisation),
         regularisation=_regularisation(problem, stack),
     )
 
@@ -94,15 +94,6 @@ def _regularisation(problem: SelectionProblem, stack: StackFit) -> dict | None:
             entry = dict(entry or {})
             entry["servo_lag"] = {"time_constant_s": float(coefficients[-1]), "share": float(contribution / problem.motion_norm)}
     return entry
-
-
-def _floor_residual(problem: SelectionProblem, stack: StackFit) -> float:
-    """The final residual without the servo lag's column (:func:`.servo_lag.residual_without_lag`): a motion
-    explained only through a fitted lag is not explained."""
-    reg = problem.regularisation
-    if reg is None or not reg.lag:
-        return stack.residual_norms[-1]
-    return residual_without_lag(stack.moments, reg.upper, True)
 
 
 def _without(stack: StackFit, upper: np.ndarray, kept: list[int]) -> float:

@@ -25,7 +25,7 @@ from .candidates import Candidates
 from .gaze_point import refine_gaze_point
 from .problem import SelectionProblem
 from .row_space import RowSpace
-from .separation import Separation, covers_pool, refined_space, select_by_separation
+from .separation import Separation, covers, refined_space, select_by_separation
 
 # A pruning pass that changes no task but refines a gazed point (while trying a substitution) runs again, up to
 # this many times: the refined point is a better start for the next try (min-jerk seed 1 #007: head → gaze)
@@ -44,8 +44,8 @@ def select_robust(
     """
     chosen, candidates = fixed_point(problem, pool, candidates)
     space = problem.space_of(candidates, chosen)
-    at_floor = problem.floor_residual(space) <= problem.noise.epsilon(space)  # the servo lag left out
-    if not chosen or (at_floor and not covers_pool(pool, candidates, chosen)):
+    at_floor = problem.floor_residual(space.residual_norm(), space.moments) <= problem.noise.epsilon(space)
+    if not chosen or (at_floor and not covers(pool, chosen, candidates)):
         return chosen, candidates, None
     separation = select_by_separation(problem, pool, candidates, chosen)
     return separation.names, separation.candidates, separation
@@ -189,10 +189,12 @@ def prune_once(
                 completed_space
             ):
                 return completing, completed
-            if not problem.motion.smoothed:  # exact data: the points refined on the way are kept (as before); on
-                candidates = completing  # noisy data forward refines them for the tasks it adds (_largest_significant),
-            # which a completion not taken must not leave behind (mocap seed 0, random 035: right_screw -> right_grab +
-            # chest was not taken, but the point refined for it made {gaze, right_screw} 2.4x its noise, and separation)
+            # exact data: the points refined on the way are kept (as before). On noisy data forward refines them for
+            # the tasks it adds (_largest_significant), which a completion not taken must not leave behind (mocap
+            # seed 0, random 035: right_screw -> right_grab + chest was not taken, but the point refined for it made
+            # {gaze, right_screw} 2.4x its noise, and separation)
+            if not problem.motion.smoothed:
+                candidates = completing
     return candidates, None
 
 
@@ -222,9 +224,9 @@ def space_with(
         best = current if point is None else others.added(problem.kin.gaze_jacobian(added, point))
         start = others.added(problem.kin.gaze_jacobian(added, first))
         other = refine_gaze_point(problem.kin, added, first, others, start)
-        other = first if other is None else other
-        if others.added(problem.kin.gaze_jacobian(added, other)).residual_norm() < best.residual_norm():
-            point = other
+        other_space = start if other is None else others.added(problem.kin.gaze_jacobian(added, other))
+        if other_space.residual_norm() < best.residual_norm():
+            point = first if other is None else other
     if point is None:
         return candidates, current
     candidates = candidates.with_gaze_point(added, point, problem.kin, problem.motion)

@@ -27,6 +27,7 @@ is never reported as explained (its residual is above ε), and the separation is
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from ..pool import TaskPool
@@ -74,10 +75,11 @@ def simplifications(
     return out
 
 
-def covers_pool(pool: TaskPool, candidates: Candidates, names: list[str]) -> bool:
-    """Whether every candidate is in ``names`` or subsumed by one of them (nothing left outside to test with)."""
+def covers(pool: TaskPool, names: list[str], tasks: Iterable[str]) -> bool:
+    """Whether every task of ``tasks`` is in ``names`` or subsumed by one of them; with the candidates as
+    ``tasks``, whether ``names`` covers the pool (nothing left outside to test with)."""
     covered = set(names).union(*(pool.subsumed_by(n) for n in names)) if names else set()
-    return all(n in covered for n in candidates)
+    return all(n in covered for n in tasks)
 
 
 def select_by_separation(
@@ -92,7 +94,7 @@ def select_by_separation(
         steps = simplifications(problem, pool, candidates, names, residual)
         cost, simpler, simpler_candidates, simpler_space = min(steps, key=lambda s: s[0])
         ratio = max(cost, 0.0) / max(residual, problem.noise.epsilon(space), 1e-300)
-        if not covers_pool(pool, candidates, names) and (best is None or ratio > best.ratio):
+        if not covers(pool, names, candidates) and (best is None or ratio > best.ratio):
             best = Separation(list(names), candidates, ratio, residual / problem.motion_norm)
         names, candidates, space = simpler, simpler_candidates, simpler_space
     if best is None:  # nothing on the path could be tested: keep the forward answer, undecided

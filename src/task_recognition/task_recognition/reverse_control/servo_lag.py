@@ -44,10 +44,8 @@ def lag_column(motion: Motion, profile: np.ndarray) -> np.ndarray:
     return -np.gradient(motion.velocities, motion.times_s, axis=0) * profile
 
 
-def residual_without_lag(moments: np.ndarray, upper: np.ndarray, lag: bool) -> float:
-    """min over the bounded coefficients of ∫‖P (q̇ − D c)‖² dt with the lag's column (the last of D, when ``lag``)
-    left out, from the moments (1+m, 1+m) of [P q̇, P D] (``upper`` (m,) the coefficients' bounds)."""
+def residual_without_lag(moments: np.ndarray, upper: np.ndarray) -> float:
+    """min over the bounded coefficients of ∫‖P (q̇ − D c)‖² dt with the lag's column (the last of D) left out,
+    from the moments (1+m, 1+m) of [P q̇, P D] (``upper`` (m,) the coefficients' bounds)."""
     m = upper.size
-    if not lag:
-        return regularised_residual(moments[: 1 + m, : 1 + m], upper)[0]
     return regularised_residual(moments[:m, :m], upper[: m - 1])[0]
