@@ -4,10 +4,8 @@ a free-floating base, a floor, rotor armature from the SRDF and one affine (serv
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from task_recognition.errors import ConfigError
 from task_recognition.robot import RobotModel, rotor_armature
