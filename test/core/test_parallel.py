@@ -63,3 +63,22 @@ def test_prestart_starts_a_forkserver_only_for_a_local_cluster(monkeypatch):
     assert started == []
     parallel.prestart(_error_row, 2, None, ["json"])
     assert started == [parallel.worker_modules(_error_row, ["json"])] == [[__name__, "json"]]
+
+
+def test_the_workers_modules_are_imported_with_the_collector_paused_then_frozen_and_it_is_on_for_the_tasks():
+    """Local workers (forked from the forkserver) and the in-process run start their tasks with the collector on
+    and the preloaded modules (Dask's, for the workers: ~10⁵ objects) in the frozen generation that its passes
+    skip (:mod:`task_recognition.preload`); the forkserver itself imported them with the collector off."""
+    script = (
+        "import gc, json, operator\n"
+        "from task_recognition.parallel import run_all\n"
+        "local = list(run_all(operator.call, [gc.isenabled, gc.get_freeze_count], jobs=1))\n"
+        "gc.unfreeze()\n"
+        "cluster = list(run_all(operator.call, [gc.isenabled, gc.get_freeze_count], jobs=2))\n"
+        "print(json.dumps([local, cluster]))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    (local_on, local_frozen), (worker_on, worker_frozen) = json.loads(done.stdout.splitlines()[-1])
+    assert local_on and worker_on
+    assert local_frozen > 0 and worker_frozen > 50_000

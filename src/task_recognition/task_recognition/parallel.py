@@ -23,6 +23,8 @@ from contextlib import contextmanager
 from typing import Any
 
 from .errors import ConfigError
+from .preload import VARIABLE as PRELOAD_VARIABLE
+from .preload import import_paused
 
 CONNECT_TIMEOUT_S = 10.0
 
@@ -42,16 +44,18 @@ SINGLE_THREADED_BLAS = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLA
 def start_forkserver(preload: Sequence[str]) -> None:
     """Start the ``multiprocessing`` forkserver of the local workers, importing Dask and ``preload``.
 
-    Started first, its imports (≈ 2 s) run while this process imports Dask and starts the scheduler. Its
-    environment is the workers': single-threaded BLAS, which numpy reads when it is imported there. A server
-    already running (an earlier cluster of this process) is kept.
+    Started first, its imports (≈ 1.2 CPU-s) run while this process imports Dask and starts the scheduler; it
+    makes them with the garbage collector paused (:mod:`.preload`). Its environment is the workers':
+    single-threaded BLAS, which numpy reads when it is imported there. A server already running (an earlier
+    cluster of this process) is kept.
     """
     from multiprocessing import forkserver
 
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["distributed", *preload])
-    saved = {key: os.environ.get(key) for key in SINGLE_THREADED_BLAS}
-    os.environ.update(SINGLE_THREADED_BLAS)
+    context.set_forkserver_preload([import_paused.__module__])  # which imports those named in PRELOAD_VARIABLE
+    environ = {**SINGLE_THREADED_BLAS, PRELOAD_VARIABLE: ",".join(["distributed", *preload])}
+    saved = {key: os.environ.get(key) for key in environ}
+    os.environ.update(environ)
     try:
         forkserver.ensure_running()
     finally:
@@ -119,6 +123,7 @@ def dask_client(jobs: int, scheduler: str | None = None, preload: Sequence[str] 
     start with the modules ``preload`` imported."""
     if not scheduler:
         start_forkserver(preload)
+    import_paused(["dask.distributed"])  # this process's Dask imports, collector paused as the workers' (.preload)
     import dask
     from dask.distributed import Client, LocalCluster
 
@@ -180,6 +185,7 @@ def run_all(
 
     with progress_bar(len(items), desc, unit) as bar:
         if jobs == 1 and not scheduler:
+            import_paused(worker_modules(function, preload))
             for item in items:
                 result = _result_or_error(lambda item=item: function(item, *args), item, on_error)
                 bar.update(1)
