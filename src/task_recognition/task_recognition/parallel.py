@@ -44,8 +44,8 @@ SINGLE_THREADED_BLAS = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLA
 def start_forkserver(preload: Sequence[str]) -> None:
     """Start the ``multiprocessing`` forkserver of the local workers, importing Dask and ``preload``.
 
-    Started first, its imports (≈ 1.2 CPU-s) run while this process imports Dask and starts the scheduler; it
-    makes them with the garbage collector paused (:mod:`.preload`). Its environment is the workers':
+    Started first, its imports (≈ 1.4 CPU-s on a quiet machine) run while this process imports Dask and starts
+    the scheduler; it makes them with the garbage collector paused (:mod:`.preload`). Its environment is the workers':
     single-threaded BLAS, which numpy reads when it is imported there. A server already running (an earlier
     cluster of this process) is kept.
     """

@@ -1,8 +1,8 @@
 """The imports a process makes before its first task, with Python's cyclic garbage collector paused.
 
 Importing Dask and the analysis code creates ~190 000 objects that live as long as the process; the collector,
-triggered every 700 new objects, scans them again and again while they are made (≈ 0.25 of ≈ 1.4 CPU-s of the
-imports of a ``batch`` worker, measured). :func:`import_paused` imports them with the collector off, then
+triggered every 700 new objects, scans them again and again while they are made (≈ 17 % of the imports of a
+``batch`` worker: 2.13 → 1.77 CPU-s, medians of 5 alternated pairs at load 8). :func:`import_paused` imports them with the collector off, then
 freezes them (``gc.freeze``: the collector's later passes skip them — in a forked worker they are pages shared
 with the forkserver, which a collection would touch and copy) and turns the collector back on.
 
