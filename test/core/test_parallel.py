@@ -18,8 +18,10 @@ def _error_row(item, err):
     return ("error", item, type(err).__name__)
 
 
-ITEMS = [16.0, 1.0, -1.0, 9.0, 4.0]
-EXPECTED = [4.0, 1.0, ["error", -1.0, "ValueError"], 3.0, 2.0]
+# on 2 workers, up to 4 items a task, the first task holds the first three (task_items): a failing item among others
+ITEMS = [16.0, -1.0, 1.0, 9.0, 4.0, 25.0, 36.0, -4.0, 49.0, 64.0, 81.0, 100.0]
+EXPECTED = [4.0, ["error", -1.0, "ValueError"], 1.0, 3.0, 2.0, 5.0, 6.0, ["error", -4.0, "ValueError"], 7.0, 8.0, 9.0,
+            10.0]
 
 
 def test_results_come_in_input_order_and_errors_stay_per_item_in_process():
@@ -32,7 +34,7 @@ def test_results_come_in_input_order_and_errors_stay_per_item_on_a_local_cluster
     script = (
         "import json, math\n"
         "from task_recognition.parallel import run_all\n"
-        f"out = list(run_all(math.sqrt, {ITEMS!r}, jobs=2, on_error=lambda i, e: ('error', i, type(e).__name__)))\n"
+        f"out = list(run_all(math.sqrt, {ITEMS!r}, jobs=2, per_task=4, on_error=lambda i, e: ('error', i, type(e).__name__)))\n"
         "print(json.dumps(out))\n"
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
@@ -82,3 +84,23 @@ def test_the_workers_modules_are_imported_with_the_collector_paused_then_frozen_
     (local_on, local_frozen), (worker_on, worker_frozen) = json.loads(done.stdout.splitlines()[-1])
     assert local_on and worker_on
     assert local_frozen > 0 and worker_frozen > 50_000
+
+
+def test_a_cluster_task_holds_a_share_of_the_items_left_at_most_per_task_and_the_last_ones_hold_one():
+    """Several items a Dask task (fewer round trips and less scheduler work), in run order, each item once; the
+    tasks shrink so that the last ones, which the free workers share at the end, are single items."""
+    tasks = parallel.task_items(list(range(40)), 2, 8)
+    assert [len(t) for t in tasks] == [8, 8, 6, 5, 4, 3, 2, 1, 1, 1, 1]
+    assert [k for t in tasks for k in t] == list(range(40))
+    assert [len(t) for t in parallel.task_items(list(range(40)), 2, 100)] == [10, 8, 6, 4, 3, 3, 2, 1, 1, 1, 1]
+    order = [5, 3, 0, 4, 1, 2]
+    assert [k for t in parallel.task_items(order, 3, 8) for k in t] == order
+    assert parallel.task_items(order, 12, 8) == parallel.task_items(order, 1, 1) == [[k] for k in order]
+    assert parallel.task_items([], 2, 8) == []
+
+
+def test_one_item_failing_in_a_task_of_several_leaves_the_others_results():
+    """A task of several items (run_items, as a worker runs it): the failing item's exception, in its place."""
+    outcomes = parallel.run_items(math.sqrt, [4.0, -1.0, 9.0])
+    assert [ok for ok, _ in outcomes] == [True, False, True]
+    assert outcomes[0][1] == 2.0 and outcomes[2][1] == 3.0 and isinstance(outcomes[1][1], ValueError)

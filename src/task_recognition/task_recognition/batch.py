@@ -38,6 +38,8 @@ BAG_SUFFIXES = (".mcap", ".db3", ".bag")
 # what analyse() imports, the ROS 2 Jazzy type store included (its first use imports the store modules of every
 # distribution before it: 0.1 CPU-s that each worker paid on its first bag)
 WORKER_MODULES = ("task_recognition.analyze", "rosbags.highlevel", "rosbags.typesys", "rosbags.typesys.stores.ros2_jazzy")
+# bags of one Dask task at most (parallel.task_items): a paper-motion bag is ~0.3 CPU-s, a task's overhead ~12 ms
+BAGS_PER_TASK = 8
 COLUMNS = ("bag", "motion", "start_s", "end_s", "status", "tasks", "gains", "explained", "unexplained_share",
            "warnings", "error")
 
@@ -240,7 +242,8 @@ def main(argv: list[str]) -> int:
         writer = csv.DictWriter(stream, COLUMNS)
         on_error = lambda bag, err: [error_row(bag, f"analysis failed: {type(err).__name__}: {_one_line(err)}")]  # noqa: E731
         for rows in run_all(analyse, todo, settings, jobs=jobs, scheduler=args.scheduler,
-                            desc="batch", unit="bag", on_error=on_error, preload=WORKER_MODULES, cost=bag_bytes):
+                            desc="batch", unit="bag", on_error=on_error, preload=WORKER_MODULES, cost=bag_bytes,
+                            per_task=BAGS_PER_TASK):
             for row in rows:
                 writer.writerow(to_csv(row))
                 if args.json:

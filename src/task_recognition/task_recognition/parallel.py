@@ -15,6 +15,7 @@ task's module (and ``preload``) once: a worker starts with the analysis code loa
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing
 import os
 import warnings
@@ -165,6 +166,7 @@ def run_all(
     on_error: Callable[[Any, BaseException], Any] | None = None,
     preload: Sequence[str] = (),
     cost: Callable[[Any], float] | None = None,
+    per_task: int = 1,
 ) -> Iterator[Any]:
     """``function(item, *args)`` for every item, yielded in the order of ``items`` as soon as possible.
 
@@ -174,7 +176,9 @@ def run_all(
     ``function``'s module and the modules ``preload`` imported (what ``function`` imports when it first runs).
     ``cost(item)``, an estimate of an item's run time, orders the work on a cluster: the costliest items run
     first, so that the run ends on short ones and the workers finish together (the results still come in the
-    order of ``items``).
+    order of ``items``). On a cluster up to ``per_task`` items make one Dask task (:func:`task_items`), for
+    short items (a task costs ~12 ms of CPU besides its work); the loss of a worker then fails every item of its
+    task.
     """
     if jobs < 1:
         msg = f"--jobs must be >= 1, got {jobs}"
@@ -193,7 +197,8 @@ def run_all(
             return
         with dask_client(min(jobs, len(items)), scheduler, worker_modules(function, preload)) as client:
             order = sorted(range(len(items)), key=lambda k: -cost(items[k])) if cost else range(len(items))
-            yield from _in_input_order(_completed(client, function, items, args, order, on_error, bar))
+            tasks = task_items(order, max(1, sum(client.nthreads().values())), per_task)
+            yield from _in_input_order(_completed(client, function, items, args, tasks, on_error, bar))
 
 
 def _result_or_error(result: Callable[[], Any], item: Any, on_error: Callable[[Any, BaseException], Any] | None) -> Any:
@@ -206,21 +211,67 @@ def _result_or_error(result: Callable[[], Any], item: Any, on_error: Callable[[A
         return on_error(item, err)
 
 
-def _completed(client: Any, function: Callable[..., Any], items: Sequence[Any], args: tuple, order: Sequence[int],
-               on_error: Callable[[Any, BaseException], Any] | None, bar: Any) -> Iterator[tuple[int, Any]]:
-    """``(k, result of items[k])`` as the cluster completes them; submitted in ``order`` (the first runs first)."""
+# a cluster task takes this share of the items left per worker (see task_items)
+TASK_SHARE = 0.5
+
+
+def task_items(order: Sequence[int], workers: int, most: int) -> list[list[int]]:
+    """``order`` (item indices, the first to run first) cut into the items of each Dask task, ``most`` at most.
+
+    Guided self-scheduling: each task takes :data:`TASK_SHARE` of the items left per worker (at least one), so the
+    last tasks hold one item each, which the workers free at the end share out. A task costs ~12 ms of CPU
+    besides its work (this process's scheduler and client ~6 ms, the worker ~5 ms: measured on 400 empty tasks,
+    load 9), 4 % of a 0.3 s bag; ``most`` bounds the time between two results (the progress bar).
+    """
+    tasks: list[list[int]] = []
+    start = 0
+    while start < len(order):
+        size = max(1, min(most, math.ceil(TASK_SHARE * (len(order) - start) / workers)))
+        tasks.append(list(order[start : start + size]))
+        start += size
+    return tasks
+
+
+def run_items(function: Callable[..., Any], items: Sequence[Any], *args: Any) -> list[tuple[bool, Any]]:
+    """``function(item, *args)`` for each of ``items`` (one Dask task): ``(True, result)``, or ``(False,
+    exception)`` when it raised, so that one item's failure leaves the others' results."""
+    outcomes: list[tuple[bool, Any]] = []
+    for item in items:
+        try:
+            outcomes.append((True, function(item, *args)))
+        except Exception as err:
+            outcomes.append((False, err))
+    return outcomes
+
+
+def _outcome(ok: bool, value: Any) -> Any:
+    if not ok:
+        raise value
+    return value
+
+
+def _completed(client: Any, function: Callable[..., Any], items: Sequence[Any], args: tuple,
+               tasks: Sequence[Sequence[int]], on_error: Callable[[Any, BaseException], Any] | None,
+               bar: Any) -> Iterator[tuple[int, Any]]:
+    """``(k, result of items[k])`` as the cluster completes them; ``tasks``: the indices of each task's items,
+    submitted in that order (the first runs first)."""
     # imported here: before, this process's Dask import (~0.6 s) delayed the forkserver's start
     from dask.distributed import as_completed
 
-    futures = {client.submit(function, items[k], *args, pure=False, priority=len(order) - rank): k
-               for rank, k in enumerate(order)}
+    futures = {client.submit(run_items, function, [items[k] for k in task], *args, pure=False,
+                             priority=len(tasks) - rank): task for rank, task in enumerate(tasks)}
     try:
         for future in as_completed(futures):
-            k = futures[future]
-            result = _result_or_error(future.result, items[k], on_error)
+            task = futures[future]
+            try:
+                outcomes = future.result()
+            except Exception as err:  # the task's worker was lost (KilledWorker), or its results not sent
+                outcomes = [(False, err)] * len(task)
             future.release()
-            bar.update(1)
-            yield k, result
+            for k, (ok, value) in zip(task, outcomes):
+                result = _result_or_error(lambda ok=ok, value=value: _outcome(ok, value), items[k], on_error)
+                bar.update(1)
+                yield k, result
     finally:
         client.cancel([f for f in futures if not f.done()])
 
