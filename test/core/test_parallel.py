@@ -72,18 +72,20 @@ def test_the_workers_modules_are_imported_with_the_collector_paused_then_frozen_
     and the preloaded modules (Dask's, for the workers: ~10⁵ objects) in the frozen generation that its passes
     skip (:mod:`task_recognition.preload`); the forkserver itself imported them with the collector off."""
     script = (
-        "import gc, json, operator\n"
+        "import functools, gc, json, operator, os\n"
         "from task_recognition.parallel import run_all\n"
         "local = list(run_all(operator.call, [gc.isenabled, gc.get_freeze_count], jobs=1))\n"
         "gc.unfreeze()\n"
-        "cluster = list(run_all(operator.call, [gc.isenabled, gc.get_freeze_count], jobs=2))\n"
+        "variable = functools.partial(os.getenv, 'TASK_RECOGNITION_PRELOAD')\n"
+        "cluster = list(run_all(operator.call, [gc.isenabled, gc.get_freeze_count, variable], jobs=2))\n"
         "print(json.dumps([local, cluster]))\n"
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    (local_on, local_frozen), (worker_on, worker_frozen) = json.loads(done.stdout.splitlines()[-1])
+    (local_on, local_frozen), (worker_on, worker_frozen, worker_variable) = json.loads(done.stdout.splitlines()[-1])
     assert local_on and worker_on
     assert local_frozen > 0 and worker_frozen > 50_000
+    assert worker_variable is None  # the list of modules to preload was the forkserver's alone
 
 
 def test_a_cluster_task_holds_a_share_of_the_items_left_at_most_per_task_and_the_last_ones_hold_one():

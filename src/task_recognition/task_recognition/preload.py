@@ -39,5 +39,6 @@ def import_paused(names: Iterable[str]) -> None:
             gc.enable()
 
 
-if os.environ.get(VARIABLE):
-    import_paused(os.environ[VARIABLE].split(","))
+_NAMES = os.environ.pop(VARIABLE, "")  # read once: not passed on to the workers (nor to what they start)
+if _NAMES:
+    import_paused(_NAMES.split(","))
