@@ -1,6 +1,6 @@
 """The batched computations behind the analysis's speed give the values of the one-at-a-time ones they replace:
 the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit),
-row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), reductions
+the residuals of row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), reductions
 downdated along a chain of row spaces (to round-off), and each
 "set without one block" read from the set's one factorisation (to round-off), whose triangular inverse is
 LAPACK's (to round-off)."""
@@ -38,22 +38,34 @@ def test_lm_with_batched_forward_differences_is_scipys_two_point_lm_bit_for_bit(
     assert np.array_equal(batched.x, reference.x) and batched.cost == reference.cost
 
 
-def _space(rng: np.random.Generator, samples: int, nv: int) -> RowSpace:
+def _space(rng: np.random.Generator, samples: int, nv: int, regressors: int = 0) -> RowSpace:
+    """A row space of one 2-row Jacobian; with ``regressors`` (0 or 2), a motion that is partly theirs, 0.5 and 1.0
+    times the first and the second (bounds 0.3 and none)."""
     weights = rng.uniform(0.5, 1.5, samples)
-    return RowSpace(rng.normal(size=(samples, nv)), weights).added(rng.normal(size=(samples, 2, nv)))
+    velocities = rng.normal(size=(samples, nv))
+    columns = upper = None
+    if regressors:
+        columns, upper = rng.normal(size=(samples, nv, regressors)), np.array([0.3, np.inf])
+        velocities = 0.3 * velocities + columns @ np.array([0.5, 1.0])
+    return RowSpace(velocities, weights, columns, upper).added(rng.normal(size=(samples, 2, nv)))
 
 
-def test_row_spaces_added_as_one_batch_equal_those_added_one_by_one() -> None:
-    """Bit for bit: with independent rows (one batch), and when one Jacobian repeats rows already in the basis
-    (the rank-revealing path of that one must not change the others')."""
+def test_residuals_of_row_spaces_added_as_one_batch_equal_those_added_one_by_one() -> None:
+    """Bit for bit: with independent rows (one batch), when one Jacobian repeats rows already in the basis (the
+    rank-revealing path of that one must not change the others'), and with bounded regressors (one batch of fits,
+    a coefficient at its bound)."""
     rng = np.random.default_rng(RNG_SEED)
-    base = _space(rng, 30, 7)
-    independent = [rng.normal(size=(30, 2, 7)) for _ in range(3)]
-    dependent = np.swapaxes(base.basis, 1, 2)[:, :1] @ np.eye(7)  # a row of the basis itself, at every sample
-    for jacobians in (independent, independent + [np.concatenate([dependent, rng.normal(size=(30, 1, 7))], axis=1)]):
-        for batched, single in zip(base.added_each(jacobians), [base.added(j) for j in jacobians]):
-            assert np.array_equal(batched.basis, single.basis)
-            assert np.array_equal(batched.residual, single.residual)
+    for regressors in (0, 2):
+        base = _space(rng, 30, 7, regressors)
+        independent = [rng.normal(size=(30, 2, 7)) for _ in range(3)]
+        dependent = np.swapaxes(base.basis, 1, 2)[:, :1] @ np.eye(7)  # a row of the basis itself, at every sample
+        for jacobians in (independent, independent + [np.concatenate([dependent, rng.normal(size=(30, 1, 7))], axis=1)]):
+            batched = base.residuals_added_each(jacobians)
+            singles = [base.added(j) for j in jacobians]
+            assert np.array_equal(batched, np.array([single.residual for single in singles]))
+        if regressors:  # the fits differ between the Jacobians, the first coefficient held at its bound
+            coefficients = np.array([single.coefficients() for single in singles])
+            assert np.all(coefficients[:, 0] == 0.3) and np.ptp(coefficients[:, 1]) > 0.0
 
 
 def test_reductions_downdated_along_a_chain_equal_those_computed_from_the_basis() -> None:

@@ -203,15 +203,22 @@ class RowSpace:
         """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
         return self._extended(new_directions(self.basis, jacobian))
 
-    def added_each(self, jacobians: list[np.ndarray]) -> list["RowSpace"]:
-        """``[self.added(j) for j in jacobians]``, with the same values: the Gram–Schmidt steps of all of them run
-        as one batch (the basis repeated along the samples) when every one takes the independent-rows path, else
-        one by one (the rank-revealing path of one must not change the others')."""
-        count = len(jacobians)
-        directions = new_directions(np.concatenate([self.basis] * count), np.concatenate(jacobians), independent_only=True)
+    def residuals_added_each(self, jacobians: list[np.ndarray]) -> np.ndarray:
+        """``[self.added(j).residual for j in jacobians]`` (B, T, nv), with the same values, without building the
+        row spaces (the gazed-point fit's residuals: :func:`.gaze_point._row_space_residuals`). The Gram–Schmidt
+        steps of all of them run as one batch (the basis broadcast along them) when every one takes the
+        independent-rows path, else one by one (the rank-revealing path of one must not change the others'); the
+        new columns, their moments and the bounded fits of all of them are batches too, each element computed
+        as :meth:`_extended` and :meth:`_fit` compute it alone."""
+        directions = new_directions(self.basis, np.stack(jacobians), independent_only=True)  # (B, T, nv, k)
         if directions is None:
-            return [self.added(j) for j in jacobians]
-        return [self._extended(d) for d in np.split(directions, count)]
+            return np.array([self.added(j).residual for j in jacobians])
+        columns = _projected_out(self.columns, directions)[1]
+        if columns.shape[3] == 1:
+            return columns[..., 0]
+        moments = np.array([weighted_moments(self.weights, c, c) for c in columns])
+        coefficients = regularised_residuals(moments, self.upper)[1]
+        return np.array([c[:, :, 0] - c[:, :, 1:] @ x for c, x in zip(columns, coefficients)])
 
     def _extended(self, directions: np.ndarray) -> "RowSpace":
         """A new row space with the orthonormal ``directions`` (T, nv, k), orthogonal to the basis, added."""
@@ -219,36 +226,44 @@ class RowSpace:
         out.weights = self.weights
         out.upper = self.upper
         out.basis = np.concatenate([self.basis, directions], axis=2)
-        coords = np.swapaxes(directions, 1, 2) @ self.columns  # (T, k, 1+m)
-        out._set_columns(self.columns - directions @ coords)
+        coords, columns = _projected_out(self.columns, directions)
+        out._set_columns(columns)
         out._parent, out._directions, out._coords, out._kept = self, directions, coords, {}
         return out
 
 
+def _projected_out(columns: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The coordinates Dᵀ x (..., T, k, 1+m) of ``columns`` (T, nv, 1+m) on the orthonormal ``directions`` D
+    (..., T, nv, k), and the columns with them projected out (..., T, nv, 1+m): for each leading index of D."""
+    coords = np.swapaxes(directions, -2, -1) @ columns
+    return coords, columns - directions @ coords
+
+
 def new_directions(basis: np.ndarray, jacobian: np.ndarray, independent_only: bool = False) -> np.ndarray | None:
-    """Orthonormal directions (T, nv, k) that the rows of ``jacobian`` (T, k, nv) add to ``basis`` (T, nv, r), each
-    sample on its own; with ``independent_only``, None unless the rows are independent of the basis at every
-    sample (the Cholesky path: no rank-revealing eigen-decomposition)."""
-    w = np.swapaxes(jacobian, 1, 2)  # (T, nv, k)
-    scale = np.sum(w**2, axis=(1, 2))  # (T,)
+    """Orthonormal directions (..., T, nv, k) that the rows of ``jacobian`` (..., T, k, nv) add to ``basis``
+    (T, nv, r), each sample on its own (for each leading index of ``jacobian``: the same values as one at a time);
+    with ``independent_only``, None unless the rows are independent of the basis at every sample (the Cholesky
+    path: no rank-revealing eigen-decomposition)."""
+    w = np.swapaxes(jacobian, -2, -1)  # (..., T, nv, k)
+    scale = np.sum(w**2, axis=(-2, -1))  # (..., T)
     if basis.shape[2]:
         basis_t = np.swapaxes(basis, 1, 2)
         for _ in range(2):  # twice is enough (Kahan–Parlett)
             w = w - basis @ (basis_t @ w)
-    gram = np.swapaxes(w, 1, 2) @ w  # (T, k, k)
-    floor = RANK_TOLERANCE * np.maximum(scale, 1e-300)  # (T,)
+    gram = np.swapaxes(w, -2, -1) @ w  # (..., T, k, k)
+    floor = RANK_TOLERANCE * np.maximum(scale, 1e-300)  # (..., T)
     try:  # independent rows (the usual case): W L⁻ᵀ with G = L Lᵀ is orthonormal
         chol = np.linalg.cholesky(gram)
-        if np.all(np.diagonal(chol, axis1=1, axis2=2) ** 2 > floor[:, None]):
-            return w @ np.swapaxes(np.linalg.inv(chol), 1, 2)  # k × k inverses: cheaper than k × nv solves
+        if np.all(np.diagonal(chol, axis1=-2, axis2=-1) ** 2 > floor[..., None]):
+            return w @ np.swapaxes(np.linalg.inv(chol), -2, -1)  # k × k inverses: cheaper than k × nv solves
     except np.linalg.LinAlgError:
         pass
     if independent_only:
         return None
     eigval, eigvec = np.linalg.eigh(gram)  # rank-revealing path: drop directions already in the basis
-    keep = eigval > floor[:, None]
+    keep = eigval > floor[..., None]
     inv_sqrt = np.where(keep, 1.0 / np.sqrt(np.where(keep, eigval, 1.0)), 0.0)
-    return w @ (eigvec * inv_sqrt[:, None, :])
+    return w @ (eigvec * inv_sqrt[..., None, :])
 
 
 def weighted_moments(weights: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
