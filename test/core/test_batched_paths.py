@@ -1,5 +1,6 @@
 """The batched computations behind the analysis's speed give the values of the one-at-a-time ones they replace:
-the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit),
+the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit, no point
+evaluated twice),
 the residuals of row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), reductions
 downdated along a chain of row spaces (to round-off), and each
 "set without one block" read from the set's one factorisation (to round-off), whose triangular inverse is
@@ -33,9 +34,12 @@ def test_lm_with_batched_forward_differences_is_scipys_two_point_lm_bit_for_bit(
 
     x0 = np.array([1.0, 0.5, -0.1])
     reference = least_squares(lambda x: residuals(x[None, :])[0], x0, jac="2-point", method="lm", xtol=1e-10)
-    batched = least_squares_lm(residuals, x0, xtol=1e-10)
+    evaluated: list[tuple[float, ...]] = []
+    batched = least_squares_lm(lambda x: evaluated.extend(map(tuple, x)) or residuals(x), x0, xtol=1e-10)
     assert reference.nfev > 5  # a real iteration, not a start at the optimum
     assert np.array_equal(batched.x, reference.x) and batched.cost == reference.cost
+    # no point evaluated twice: the difference's base is the last value, leastsq's start checks are kept
+    assert len(evaluated) == len(set(evaluated)) == batched.nfev + x0.size * batched.njev
 
 
 def _space(rng: np.random.Generator, samples: int, nv: int, regressors: int = 0) -> RowSpace:

@@ -108,7 +108,9 @@ def least_squares_lm(
     row as if computed alone) from ``x0`` (n,), with the Jacobian by forward differences evaluated in one call
     of ``residuals`` for the n shifted points. Same steps and values as scipy's ``"2-point"`` Jacobian
     (``approx_derivative``: h = √eps · sign(x) · max(1, |x|), the difference divided by (x + h) − x), so the
-    same solution, without calling ``residuals`` once per column.
+    same solution, without calling ``residuals`` once per column. No point is evaluated twice: the difference's
+    base is the residuals MINPACK evaluated last, at the point it asks the Jacobian of (as ``approx_derivative``'s
+    f0), and the values and Jacobian that ``leastsq`` checks at the start are those MINPACK asks for next.
 
     MINPACK's ``lmder`` is called through ``scipy.optimize.leastsq`` with least_squares' settings (its gtol,
     factor 100, MINPACK's own scaling): the same iterates as ``least_squares``, without its wrappers (they
@@ -116,20 +118,31 @@ def least_squares_lm(
     call). The result has ``x``, ``cost`` = ½‖f‖², ``fun``, ``nfev``, ``njev`` and ``status`` (MINPACK's
     ``info``); like ``least_squares``, ``ValueError`` if the residuals at ``x0`` are not finite."""
     rel_step = np.finfo(float).eps ** 0.5
+    last: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # per kind, the last point asked for and its values
 
-    def jacobian(x: np.ndarray) -> np.ndarray:
+    def kept(kind: str, x: np.ndarray, compute: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        if kind not in last or not np.array_equal(last[kind][0], x):
+            last[kind] = (x.copy(), compute(x))  # x may be MINPACK's work array: copied
+        return last[kind][1]
+
+    def value(x: np.ndarray) -> np.ndarray:
+        return kept("value", x, lambda x: residuals(x[None, :])[0])
+
+    def differences(x: np.ndarray) -> np.ndarray:
         sign = (x >= 0).astype(float) * 2 - 1
         h = rel_step * sign * np.maximum(1.0, np.abs(x))
-        shifted = np.repeat(x[None, :], x.size + 1, axis=0)  # row 0: x itself (the difference's base)
-        shifted[np.arange(1, x.size + 1), np.arange(x.size)] = x + h
-        values = residuals(shifted)
-        return ((values[1:] - values[0]) / ((x + h) - x)[:, None]).T
+        shifted = np.repeat(x[None, :], x.size, axis=0)
+        shifted[np.arange(x.size), np.arange(x.size)] = x + h
+        return ((residuals(shifted) - value(x)) / ((x + h) - x)[:, None]).T
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        return kept("jacobian", x, differences)
 
     x0 = np.asarray(x0, dtype=float)
-    if not np.all(np.isfinite(residuals(x0[None, :]))):
+    if not np.all(np.isfinite(value(x0))):
         msg = "Residuals are not finite in the initial point."
         raise ValueError(msg)
-    x, _, info, _, status = leastsq(lambda x: residuals(x[None, :])[0], x0.copy(), Dfun=jacobian, full_output=True,
+    x, _, info, _, status = leastsq(value, x0.copy(), Dfun=jacobian, full_output=True,
                                     ftol=ftol, xtol=xtol, gtol=LM_GTOL, maxfev=100 * x0.size if max_nfev is None else max_nfev,
                                     factor=100.0)
     f = info["fvec"]
