@@ -6,38 +6,18 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
-
-from sot_sim.scenarios import load_scenarios, simulate_scenario
+from latency_motions import motion_and_return
 from task_recognition.analysis_worker import AnalysisProcesses
-from task_recognition.bench.live_stream import min_jerk
-from task_recognition.config import config_file
 from task_recognition.pool import load_pool
 from task_recognition.reverse_control import RecognitionOptions, recognize
 from task_recognition.trajectory import JointTrajectory
-
-RATE_HZ = 200.0
-
-
-def _trajectories() -> tuple[JointTrajectory, JointTrajectory]:
-    """Paper motion 2a (short analysis) and the min-jerk return from its end to its start, between rests (as
-    ``bench latency`` streams it: no stack of tasks, the separation search, ~10x longer)."""
-    scenarios = load_scenarios(config_file("scenarios.yaml"))
-    pool = scenarios.load_pool()
-    names = list(pool.robot.actuated_joints)
-    motion = simulate_scenario(scenarios["2a"], pool, scenarios, rate_hz=RATE_HZ).trajectory(names)
-    q0, q_end = motion.positions[0], motion.positions[-1]
-    back = np.vstack([np.repeat(q_end[None], 5, axis=0), min_jerk(q_end, q0, int(1.5 * RATE_HZ)),
-                      np.repeat(q0[None], int(0.5 * RATE_HZ), axis=0)])
-    ret = JointTrajectory(np.arange(back.shape[0]) / RATE_HZ, names, back, source="return")
-    return motion, ret
 
 
 def test_two_analysis_processes_give_recognize_results_and_a_long_analysis_does_not_hold_back_a_short_one(
         config_dir) -> None:
     """The return is submitted first, the paper motion 0.2 s later (as the next motion would be): its result
     comes before the return's, and both results equal ``recognize()`` here, field by field (floats bit for bit)."""
-    motion, ret = _trajectories()
+    motion, ret = motion_and_return()
     options = RecognitionOptions()
     ready: list[list[int]] = []
     workers = AnalysisProcesses(config_dir / "task_pool.yaml", 2, ready.append)

@@ -203,6 +203,11 @@ class RowSpace:
         """A new row space with the rows of ``jacobian`` (T, k, nv) projected out (eq. 4)."""
         return self._extended(new_directions(self.basis, jacobian))
 
+    def added_if_independent(self, jacobian: np.ndarray) -> "RowSpace | None":
+        """:meth:`added`, or None when the rows of ``jacobian`` are not independent of the basis at every sample."""
+        directions = new_directions(self.basis, jacobian, independent_only=True)
+        return None if directions is None else self._extended(directions)
+
     def residuals_added_each(self, jacobians: list[np.ndarray]) -> np.ndarray:
         """``[self.added(j).residual for j in jacobians]`` (B, T, nv), with the same values, without building the
         row spaces (the gazed-point fit's residuals: :func:`.gaze_point._row_space_residuals`). The Gram–Schmidt

@@ -23,6 +23,9 @@ against any excluded explanation and is not chosen this way (nor accepted at the
 all but a few joint directions, see :func:`.robust.select_robust`). The result
 is never reported as explained (its residual is above ε), and the separation is reported with it; below
 :data:`MIN_SEPARATION` the set is reported as undecided.
+
+Each step needs only the cheapest simplification: the sets whose gazed-point fit could not make them the
+cheapest are not fitted (:func:`cheapest_simplification`; the same choice as fitting every set).
 """
 
 from __future__ import annotations
@@ -59,20 +62,58 @@ def refined_space(problem: SelectionProblem, candidates: Candidates, names: list
     return candidates, space
 
 
-def simplifications(
+def cheapest_simplification(
     problem: SelectionProblem, pool: TaskPool, candidates: Candidates, names: list[str], residual: float
-) -> list[tuple[float, list[str], Candidates, RowSpace]]:
-    """Every set one step simpler than ``names``: one task dropped, or replaced by a pool task it subsumes; with
-    its cost (the residual it adds), candidates (gazed points refined for it) and row space."""
-    out = []
+) -> tuple[float, list[str], Candidates, RowSpace]:
+    """The cheapest of the sets one step simpler than ``names`` (one task dropped, or replaced by a pool task it
+    subsumes; the first of equal ones in that order): its cost (the residual it adds), task names, candidates
+    (gazed points refined for it) and row space.
+
+    Refining a gazed point is a Levenberg–Marquardt fit; a set is spared it when it cannot be the cheapest: the
+    camera's six rows in place of its gaze rows hold the gaze rows of any gazed point, so their residual bounds
+    the refined set's from below (:func:`_residual_below`); a set whose bound exceeds the cheapest cost found
+    by more than :data:`BOUND_MARGIN` of that set's residual costs more, whatever its point. The sets without a
+    gaze task first, then the others in the order of their bounds."""
+    options = []
     for name in names:
-        options = [[n for n in names if n != name]]
+        options.append([n for n in names if n != name])
         options += [[smaller if n == name else n for n in names] for smaller in pool.subsumed_by(name)
                     if smaller not in names and smaller in candidates]
-        for simpler in options:
+    steps: dict[int, tuple[float, list[str], Candidates, RowSpace]] = {}
+    bounds: dict[int, float] = {}
+    for k, simpler in enumerate(options):
+        below = _residual_below(problem, candidates, simpler)
+        if below is None:
             refined, space = refined_space(problem, candidates, simpler)
-            out.append((space.residual_norm() - residual, simpler, refined, space))
-    return out
+            steps[k] = (space.residual_norm() - residual, simpler, refined, space)
+        else:
+            bounds[k] = below
+    for k in sorted(bounds, key=bounds.get):
+        best = min(steps.values(), key=lambda s: s[0]) if steps else None
+        if best is not None and bounds[k] - residual > best[0] + BOUND_MARGIN * best[3].residual_norm():
+            break  # and so do the sets after it: their bounds are larger still
+        refined, space = refined_space(problem, candidates, options[k])
+        steps[k] = (space.residual_norm() - residual, options[k], refined, space)
+    return steps[min(steps, key=lambda k: (steps[k][0], k))]
+
+
+BOUND_MARGIN = 1e-6  # relative: a million times the round-off between a residual and its bound from below
+
+
+def _residual_below(problem: SelectionProblem, candidates: Candidates, names: list[str]) -> float | None:
+    """For a set with gaze tasks: the residual of its other tasks and the camera rows of each gaze task (a lower
+    bound of the residual with any gazed point); None for a set without gaze tasks, or when the camera rows are
+    not independent of the others at every sample (a rank-revealing step would drop directions the gaze rows
+    may keep, and the bound would not hold)."""
+    gaze = [n for n in names if n in candidates.gaze_points]
+    if not gaze:
+        return None
+    space = problem.space_of(candidates, [n for n in names if n not in gaze])
+    for name in gaze:
+        space = space.added_if_independent(problem.kin.camera_jacobians[name])
+        if space is None:
+            return None
+    return space.residual_norm()
 
 
 def covers(pool: TaskPool, names: list[str], tasks: Iterable[str]) -> bool:
@@ -91,8 +132,7 @@ def select_by_separation(
     best: Separation | None = None
     while names:
         residual = space.residual_norm()
-        steps = simplifications(problem, pool, candidates, names, residual)
-        cost, simpler, simpler_candidates, simpler_space = min(steps, key=lambda s: s[0])
+        cost, simpler, simpler_candidates, simpler_space = cheapest_simplification(problem, pool, candidates, names, residual)
         ratio = max(cost, 0.0) / max(residual, problem.noise.epsilon(space), 1e-300)
         if not covers(pool, names, candidates) and (best is None or ratio > best.ratio):
             best = Separation(list(names), candidates, ratio, residual / problem.motion_norm)
