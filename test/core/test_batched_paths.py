@@ -64,7 +64,7 @@ def test_residuals_of_row_spaces_added_as_one_batch_equal_those_added_one_by_one
         independent = [rng.normal(size=(30, 2, 7)) for _ in range(3)]
         dependent = np.swapaxes(base.basis, 1, 2)[:, :1] @ np.eye(7)  # a row of the basis itself, at every sample
         for jacobians in (independent, independent + [np.concatenate([dependent, rng.normal(size=(30, 1, 7))], axis=1)]):
-            batched = base.residuals_added_each(jacobians)
+            batched = base.residuals_added_each(np.stack(jacobians))
             singles = [base.added(j) for j in jacobians]
             assert np.array_equal(batched, np.array([single.residual for single in singles]))
         if regressors:  # the fits differ between the Jacobians, the first coefficient held at its bound

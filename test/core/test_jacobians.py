@@ -70,7 +70,7 @@ def test_every_task_jacobian_matches_finite_differences(pool, seed):
 def test_recognizer_batched_gaze_jacobian_matches_finite_differences(pool):
     """``PoolKinematics.gaze_jacobian`` (T, 2, nv), built from the camera placements and Jacobians of every
     sample for a gazed point the recognizer estimates, is ∂s/∂q of the image point at each sample (locked
-    joints zeroed)."""
+    joints zeroed); for several points at once (the gazed-point fit's batches), each point's, bit for bit."""
     from task_recognition.reverse_control.kinematics import pool_kinematics
 
     robot = pool.robot
@@ -86,6 +86,9 @@ def test_recognizer_batched_gaze_jacobian_matches_finite_differences(pool):
     for k, q in enumerate(configurations):
         numeric = numerical_jacobian(gaze, robot, q) * robot.controlled_mask
         np.testing.assert_allclose(batched[k], numeric, atol=1e-6, err_msg=f"sample {k}")
+    points = point + np.array([[0.0, 0.0, 0.0], [0.3, -0.2, 0.1], [-0.1, 0.4, 2.0]])
+    for each, alone in zip(kin.gaze_jacobian(gaze.name, points), [kin.gaze_jacobian(gaze.name, p) for p in points]):
+        assert np.array_equal(each, alone)
 
 
 def test_ik_residual_jacobian_through_dintegrate_matches_finite_differences(pool):

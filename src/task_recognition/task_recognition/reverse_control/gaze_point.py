@@ -189,7 +189,7 @@ def _row_space_residuals(kin: PoolKinematics, name: str, others: RowSpace) -> Ca
     sqrt_w = np.sqrt(others.weights)[:, None]
 
     def residuals(points: np.ndarray) -> np.ndarray:
-        left = others.residuals_added_each([kin.gaze_jacobian(name, p) for p in points])  # (B, T, nv)
+        left = others.residuals_added_each(kin.gaze_jacobian(name, points))  # (B, T, nv)
         return (left * sqrt_w).reshape(points.shape[0], -1)
 
     return residuals

@@ -55,9 +55,10 @@ class PoolKinematics:
         return np.einsum("tji,...tj->...ti", self.camera_rotations[name], rel)
 
     def gaze_jacobian(self, name: str, point: np.ndarray) -> np.ndarray:
-        """Jacobian (T, 2, nv) of gaze task ``name`` when it gazes at world point ``point`` (3,) [m]."""
+        """Jacobian (T, 2, nv) of gaze task ``name`` when it gazes at world point ``point`` (3,) [m]; for points
+        (B, 3), each of theirs (B, T, 2, nv), with the same values as one at a time."""
         p_c = self.camera_points(name, point)
-        p_c[:, 2] = np.maximum(p_c[:, 2], MIN_DEPTH)
+        p_c[..., 2] = np.maximum(p_c[..., 2], MIN_DEPTH)
         return image_jacobian(p_c, self.camera_jacobians[name])
 
 

@@ -208,14 +208,14 @@ class RowSpace:
         directions = new_directions(self.basis, jacobian, independent_only=True)
         return None if directions is None else self._extended(directions)
 
-    def residuals_added_each(self, jacobians: list[np.ndarray]) -> np.ndarray:
-        """``[self.added(j).residual for j in jacobians]`` (B, T, nv), with the same values, without building the
-        row spaces (the gazed-point fit's residuals: :func:`.gaze_point._row_space_residuals`). The Gram–Schmidt
-        steps of all of them run as one batch (the basis broadcast along them) when every one takes the
-        independent-rows path, else one by one (the rank-revealing path of one must not change the others'); the
-        new columns, their moments and the bounded fits of all of them are batches too, each element computed
-        as :meth:`_extended` and :meth:`_fit` compute it alone."""
-        directions = new_directions(self.basis, np.stack(jacobians), independent_only=True)  # (B, T, nv, k)
+    def residuals_added_each(self, jacobians: np.ndarray) -> np.ndarray:
+        """``[self.added(j).residual for j in jacobians]`` (B, T, nv) for Jacobians (B, T, k, nv), with the same
+        values, without building the row spaces (the gazed-point fit's residuals:
+        :func:`.gaze_point._row_space_residuals`). The Gram–Schmidt steps of all of them run as one batch (the basis
+        broadcast along them) when every one takes the independent-rows path, else one by one (the rank-revealing
+        path of one must not change the others'); the new columns, their moments and the bounded fits of all of
+        them are batches too, each element computed as :meth:`_extended` and :meth:`_fit` compute it alone."""
+        directions = new_directions(self.basis, jacobians, independent_only=True)  # (B, T, nv, k)
         if directions is None:
             return np.array([self.added(j).residual for j in jacobians])
         columns = _projected_out(self.columns, directions)[1]

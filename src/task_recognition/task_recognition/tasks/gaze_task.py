@@ -33,24 +33,25 @@ class GazeTarget:
 
 
 def image_jacobian(p_c: np.ndarray, camera_jacobian: np.ndarray) -> np.ndarray:
-    """J = L(p_c) [-I, [p_c]ₓ] J_c for a batch: p_c (T, 3) [m], J_c (T, 6, nv) LOCAL -> (T, 2, nv).
+    """J = L(p_c) [-I, [p_c]ₓ] J_c for a batch: p_c (..., T, 3) [m], J_c (T, 6, nv) LOCAL -> (..., T, 2, nv) (for
+    each leading index of p_c: the same values as one at a time).
 
     The depths must be positive (callers check); this is the one implementation of the gaze Jacobian.
     """
-    x, y, z = p_c[:, 0], p_c[:, 1], p_c[:, 2]
+    x, y, z = p_c[..., 0], p_c[..., 1], p_c[..., 2]
     inv_z = 1.0 / z
     # rows of L [-I, [p]x]: ∂s/∂v = L·(-I) and ∂s/∂ω = L·[p]x, written out per component
-    jac_twist = np.zeros((p_c.shape[0], 2, 6))
-    jac_twist[:, 0, 0] = -inv_z
-    jac_twist[:, 0, 2] = x * inv_z**2
-    jac_twist[:, 1, 1] = -inv_z
-    jac_twist[:, 1, 2] = y * inv_z**2
-    jac_twist[:, 0, 3] = x * y * inv_z**2
-    jac_twist[:, 0, 4] = -(1.0 + x**2 * inv_z**2)
-    jac_twist[:, 0, 5] = y * inv_z
-    jac_twist[:, 1, 3] = 1.0 + y**2 * inv_z**2
-    jac_twist[:, 1, 4] = -x * y * inv_z**2
-    jac_twist[:, 1, 5] = -x * inv_z
+    jac_twist = np.zeros(p_c.shape[:-1] + (2, 6))
+    jac_twist[..., 0, 0] = -inv_z
+    jac_twist[..., 0, 2] = x * inv_z**2
+    jac_twist[..., 1, 1] = -inv_z
+    jac_twist[..., 1, 2] = y * inv_z**2
+    jac_twist[..., 0, 3] = x * y * inv_z**2
+    jac_twist[..., 0, 4] = -(1.0 + x**2 * inv_z**2)
+    jac_twist[..., 0, 5] = y * inv_z
+    jac_twist[..., 1, 3] = 1.0 + y**2 * inv_z**2
+    jac_twist[..., 1, 4] = -x * y * inv_z**2
+    jac_twist[..., 1, 5] = -x * inv_z
     return jac_twist @ camera_jacobian
 
 
