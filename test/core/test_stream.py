@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from stream_data import NS, Stream, motion_stream
 
@@ -337,6 +337,9 @@ disturbances = st.builds(Disturbance, seed=st.integers(0, 2**32 - 1), parts=st.i
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(disturbances)
+# found by hypothesis: a stall begins between the two parts of a sample, right after an on-time poll without
+# messages; the late poll at the stall's end was counted as the second quiet poll and flushed the held sample
+@example(Disturbance(seed=1, parts=2, shuffle_order=True, swaps=5, stalls=2))
 def test_property_split_shuffled_swapped_stalled_streams_give_the_clean_motion(disturbance: Disturbance) -> None:
     """Whatever the split, joint order, arrival order within the window and stalls: exactly the clean stream's
     motion, nothing lost, late, incomplete or restarted."""

@@ -140,11 +140,13 @@ class StreamSession:
 
     def poll(self, now_s: float) -> None:
         """Time passes without messages: hand on held samples, end a stopped stream's motion."""
+        late = self._wall is not None and now_s - self._wall > MAX_IDLE_STEP_S
         self._tick(now_s)
-        self._quiet_polls += 1
-        idle = self._clock - self._last_sample_clock
         # the first poll after a stall comes before the messages that waited: only a second one without any
-        # message between them means the stream is quiet
+        # message between them means the stream is quiet. A late poll is that first one even when an on-time
+        # poll came, without messages, just before the stall began (between two parts of a sample)
+        self._quiet_polls = 1 if late else self._quiet_polls + 1
+        idle = self._clock - self._last_sample_clock
         if self._quiet_polls >= 2 and idle >= self.params.reorder_window_s:
             self.intake.quiet()
             self._feed()
