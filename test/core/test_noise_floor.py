@@ -8,12 +8,22 @@ import numpy as np
 import pytest
 
 from task_recognition.bench.families import MotionSpec, load_family
-from task_recognition.motion import NOISELESS_SIGMA_RAD, Motion, encoder_quanta, estimate_position_noise, prepare_motion
+from scipy.signal import savgol_filter
+
+from task_recognition.motion import (
+    NOISELESS_SIGMA_RAD,
+    SMOOTHING_ORDER,
+    Motion,
+    encoder_quanta,
+    estimate_position_noise,
+    filter_gains,
+    prepare_motion,
+)
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
 from task_recognition.reverse_control.bounds import at_bounds, joint_bounds
 from task_recognition.reverse_control.discretisation import VelocityErrors, quantisation_error, step_change, velocity_errors
-from task_recognition.reverse_control.noise_floor import NoiseFloor
+from task_recognition.reverse_control.noise_floor import EXPLAINED_TOLERANCE, NoiseFloor
 from task_recognition.reverse_control.row_space import RowSpace
 from task_recognition.trajectory import JointTrajectory
 
@@ -296,22 +306,24 @@ def test_a_gazed_point_refined_in_another_set_does_not_stand_for_the_estimate(po
 
 def test_on_exact_data_the_verdict_is_epsilon_and_on_noisy_data_it_is_tighter():
     """``explains`` is ``residual <= ε`` when there is no noise (exact data: ε has no margin to tighten); with
-    velocity noise, a residual below ε (twice the expected noise) but above 1.3 times the expected noise is not
-    explained: it is motion no task was significant on."""
+    velocity noise, a residual below ε (twice the expected noise) but above EXPLAINED_TOLERANCE (1.15) times the
+    expected noise is not explained: it is motion no task was significant on."""
     weights = np.full(100, 0.01)
     exact = NoiseFloor(weights, np.zeros((3, 3)), 0.0, 1e-9, None)
     epsilon = exact.epsilon_of_noise(0.0, 1e-4)
     assert exact.explains(epsilon, 0.0, 1e-4) and not exact.explains(1.0001 * epsilon, 0.0, 1e-4)
     noisy = NoiseFloor(weights, np.eye(3) * 1e-3, 1e-3, 1e-9, None, smoothed=True)
     expected = 1e-3 + 1e-9
-    assert noisy.explains(1.25 * expected, 1e-3) and not noisy.explains(1.35 * expected, 1e-3)
-    assert 1.35 * expected < noisy.epsilon_of_noise(1e-3)  # below ε: the old verdict said "explained"
+    above = (EXPLAINED_TOLERANCE + 0.05) * expected
+    assert noisy.explains((EXPLAINED_TOLERANCE - 0.05) * expected, 1e-3) and not noisy.explains(above, 1e-3)
+    assert above < noisy.epsilon_of_noise(1e-3)  # below ε: the old verdict said "explained"
     assert NoiseFloor(weights, np.eye(3) * 1e-3, 1e-3, 1e-9, 5e-3, smoothed=True).explains(4e-3, 1e-3)  # the user's ε
 
 
 def test_a_task_missed_below_the_noise_floor_of_mocap_data_is_not_reported_explained(pool: TaskPool):
     """Mocap random stack 008 (tuning seed 0, 0.5 mm / 0.25°): right_screw and two_feet each explain less than
-    ε, so selection stops at {chest, gaze}; what those leave is 1.35 times the noise expected, so the result
+    ε, so selection stops at {chest, gaze}; what those leave is 1.22 times the noise expected (1.35 before the
+    velocity noise of the smoothing's edge rows was counted), above the verdict's tolerance, so the result
     must say the motion is not explained (it was reported explained with two tasks missing)."""
     family = load_family("mocap")
     spec = next(s for s in family.specs(9, 0) if s.name == "random 008" and s.params["level"] == [0.0005, 0.25])
@@ -350,9 +362,68 @@ def test_on_noisy_data_a_significant_task_is_added_when_the_one_that_explains_mo
     (6-dimensional) was not significant above its dimensions' noise and the data's errors, and forward selection
     stopped there, although a 3-dimensional one that explains less was significant: the selection ended in
     separation with {chest, gaze}. Trying the next tasks in turn gives five of the six (two_feet, 1.03 times its
-    threshold, stays below the noise) — not explained, and without a separation warning."""
+    threshold, stayed below the noise), and all six since the velocity noise of the smoothing's edges is counted
+    (significance 3 times the noise of a task's dimensions, not 4 times the centre filter's ~1.4 times less) —
+    not explained (reached past a set the verdict flagged), and without a separation warning."""
     motion = load_family("mocap").build(mocap_seed_1["random 012"], pool)
     result = recognize(motion.trajectory, pool)
-    assert set(result.names) == set(motion.truth) - {"two_feet"}
+    assert set(motion.truth) - {"two_feet"} <= set(result.names) <= set(motion.truth)
     assert not result.explained
     assert not any("separation" in w for w in result.warnings), result.warnings
+
+
+@pytest.mark.parametrize(("window", "samples"), [(7, 30), (81, 467), (81, 82), (161, 400)])
+def test_filter_gains_are_the_row_norms_of_the_smoothing_filter_edges_included(window: int, samples: int):
+    """filter_gains gives, at every sample, Σ_s F_ts² of scipy's Savitzky–Golay filter (mode "interp") — read here
+    from the filter applied to the identity — for the first derivative, the second, and the difference of two
+    windows (the smoothing-bias field); within half a window of either end these are several times the centre's."""
+    wider = min(2 * window - 1, samples if samples % 2 else samples - 1)
+    for terms in (((1.0, window, 1),), ((0.5, window, 2),), ((1.0, wider, 1), (-1.0, window, 1))):
+        response = sum(f * savgol_filter(np.eye(samples), w, SMOOTHING_ORDER, deriv=d, axis=0, mode="interp")
+                       for f, w, d in terms)
+        exact = np.sum(response**2, axis=1)
+        if not exact.any():  # the two windows are one (too few samples to double it)
+            continue
+        assert filter_gains(terms, samples) == pytest.approx(exact, rel=1e-8)
+    first = filter_gains(((1.0, window, 1),), samples)
+    assert first[0] > 5.0 * first[samples // 2]
+
+
+def test_the_noise_floor_counts_the_velocity_noise_of_the_smoothing_edges(pool: TaskPool):
+    """A joint ramp (no smoothing bias: a cubic fits it exactly) with white position noise, prepared as mocap
+    data: the velocity error's energy is the complement noise of the whole tangent space within its sampling
+    spread (161-sample window on 500 samples). Counted with the centre filter only it is ~1.4-1.8 times less
+    (mocap seed 2, random 033: 1.42)."""
+    robot = pool.robot
+    names = list(robot.actuated_joints)
+    rng = np.random.default_rng(0)
+    n, period = 500, 0.005
+    times = np.arange(n) * period
+    q0 = robot.q_reference[robot.joint_q_indices(names)]
+    ramp = np.zeros(len(names))
+    arm = [k for k, name in enumerate(names) if name.startswith("arm_right")]
+    ramp[arm] = 0.003  # rad/s: the right arm only, slow (the smoothing window is long: its edges weigh)
+    clean = q0 + times[:, None] * ramp
+    noisy = clean + rng.normal(scale=2e-4, size=clean.shape)
+    exact = prepare_motion(JointTrajectory(times, names, clean), robot, pool.support.frame_id)
+    motion = prepare_motion(JointTrajectory(times, names, noisy), robot, pool.support.frame_id)
+    assert motion.smoothed and not exact.smoothed and motion.smoothing_window >= 41
+    error = motion.velocities - np.vstack([exact.velocities, exact.velocities[-1:]])
+    energy = float(np.sum(motion.weights_s * np.sum(error**2, axis=1)))
+    floor = NoiseFloor.of(motion, None)
+    assert floor.complement_noise() == pytest.approx(energy, rel=0.25)  # seeds 0-3: 0.94-1.21
+    centre_only = NoiseFloor(motion.weights_s, motion.velocity_noise_cov, 0.0, 0.0, None, smoothed=True)
+    assert centre_only.complement_noise() < 0.8 * energy  # seeds 0-3: 0.55-0.71
+
+
+def test_on_noisy_data_a_substitution_does_not_trade_an_explained_set_for_one_above_the_noise(pool: TaskPool):
+    """Mocap random stack 031 (tuning seed 0): {gaze, left_screw, right_grab}, explained (0.9 times the expected
+    noise). Replacing left_screw by left_grab leaves 1.9 times the noise: below ε's margin (2), so the completed
+    substitution was taken, and the answer was {gaze, left_grab, right_grab}, flagged. A substitution must pass
+    the verdict when the set it replaces does."""
+    family = load_family("mocap")
+    spec = next(s for s in family.specs(32, 0) if s.name == "random 031" and s.params["level"] == [0.0005, 0.25])
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == sorted(motion.truth) == ["gaze", "left_screw", "right_grab"]
+    assert result.explained

@@ -13,6 +13,7 @@ The same noise estimate gives the noise floor of ∫‖P q̇‖² dt that replac
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,9 @@ class Motion:
         smoothed: whether Savitzky–Golay smoothing was used (noisy data).
         smoothing_window: its window [samples] (0 for exact data).
         at_rest: no joint moved beyond its noise floor (:func:`at_rest`): there is no motion to explain.
+        noise_scale: (T,) the velocity-noise variance at each sample as a multiple of ``velocity_noise``'s (the
+            centre filter's): > 1 within half a window of either end, where the smoothing fits a polynomial to the
+            first (last) window and differentiates it off its centre (:func:`derivative_noise_scale`). None: 1.
     """
 
     times_s: np.ndarray
@@ -64,6 +68,7 @@ class Motion:
     smoothed: bool
     smoothing_window: int = 0
     at_rest: bool = False
+    noise_scale: np.ndarray | None = None
 
     @property
     def n_samples(self) -> int:
@@ -88,15 +93,21 @@ class Motion:
             self.smoothed,
             self.smoothing_window,
             self.at_rest,
+            None if self.noise_scale is None else self.noise_scale[::step],
         )
 
     def motion_norm(self) -> float:
         """∫‖q̇‖² dt, the quantity of motion of Fig. 6."""
         return float(np.sum(self.weights_s * np.sum(self.velocities**2, axis=1)))
 
+    @property
+    def noise_weights_s(self) -> np.ndarray:
+        """(T,) the integration weights of the velocity noise: Δt times :attr:`noise_scale` (∫ n² dt ≈ Σ σ² w_t)."""
+        return self.weights_s if self.noise_scale is None else self.weights_s * self.noise_scale
+
     def noise_energy_per_dof(self) -> float:
         """Expected ∫ n² dt of the velocity noise n along one unit direction of the tangent space."""
-        return float(np.mean(self.velocity_noise**2) * self.duration_s)
+        return float(np.mean(self.velocity_noise**2) * np.sum(self.noise_weights_s))
 
 
 @dataclass
@@ -222,6 +233,65 @@ def smoothing_window(xi: np.ndarray, sigma_q: np.ndarray, period: float, source:
     return window, derivative
 
 
+def savgol_row(window: int, deriv: int, delta: float, t: int) -> tuple[int, np.ndarray]:
+    """The coefficients of output sample ``t`` of ``savgol_filter(x, window, SMOOTHING_ORDER, deriv, delta,
+    mode="interp")`` on a signal of at least ``window`` samples, counted from its start (within half a window of
+    it: the polynomial fitted to the first ``window`` samples, differentiated at ``t``; further in: the centre
+    filter): (the index of the first sample they weigh, the coefficients). Rows within half a window of the end
+    are those of the start mirrored (time reversed, with the sign of an odd derivative)."""
+    half = window // 2
+    pos = min(t, half)
+    coefficients = savgol_coeffs(window, SMOOTHING_ORDER, deriv=deriv, delta=delta, pos=pos, use="dot")
+    return t - pos, coefficients
+
+
+FilterTerms = tuple[tuple[float, int, int], ...]  # (factor, window, derivative order) of Savitzky–Golay filters
+
+
+def filter_gains(terms: FilterTerms, n: int) -> np.ndarray:
+    """(n,) Σ_s F_ts², the white-noise variance gain at each of ``n`` samples of the linear filter F = Σ factor ·
+    savgol(window, derivative, unit period, mode "interp") of ``terms``: the centre value in the interior, the
+    squared norm of each edge row (:func:`savgol_row`) within half the widest window of either end (mirrored at
+    the end, n ≥ the widest window)."""
+    reach = max(window for _, window, _ in terms) // 2
+    k = min(reach, n // 2)
+    edge = _edge_gains(terms, k)
+    gains = np.full(n, centre_gain(terms))
+    gains[:k], gains[n - k:] = edge, edge[::-1]
+    return gains
+
+
+def centre_gain(terms: FilterTerms) -> float:
+    """Σ_s F_cs² of the centre row of the filter of ``terms`` (:func:`filter_gains`)."""
+    reach = max(window for _, window, _ in terms) // 2
+    return float(_edge_gains(terms, reach + 1)[reach])
+
+
+@functools.cache
+def _edge_gains(terms: FilterTerms, k: int) -> np.ndarray:
+    """(k,) Σ_s F_ts² of the first ``k`` rows of the filter of ``terms`` (:func:`filter_gains`)."""
+    reach = max(window for _, window, _ in terms) // 2
+    out = np.empty(k)
+    for t in range(k):
+        dense = np.zeros(t + 2 * reach + 1)
+        for factor, window, deriv in terms:
+            first, coefficients = savgol_row(window, deriv, 1.0, t)
+            dense[first:first + window] += factor * coefficients
+        out[t] = dense @ dense
+    return out
+
+
+def derivative_noise_scale(window: int, n: int) -> np.ndarray:
+    """(n,) the white-noise variance of the Savitzky–Golay first derivative (``window``, :data:`SMOOTHING_ORDER`,
+    mode "interp") at each of ``n`` samples, as a multiple of the centre filter's (:func:`filter_gains`). Within
+    half a window of either end it is up to ~15 times the centre's (the end samples, where the polynomial fitted
+    to the first window is differentiated at its edge): on mocap motions of 2–5 s the velocity noise is ~1.3–1.4
+    times what the centre filter alone predicts (seed 2, random 033, 81-sample window on 467 samples: the true IK
+    noise's derivative 5.1e-3, the centre filter's prediction 3.6e-3, this scale's mean 1.38)."""
+    terms = ((1.0, window, 1),)
+    return filter_gains(terms, n) / centre_gain(terms)
+
+
 def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame_id: int, skip_ms: float = 0.0) -> Motion:
     """Build the :class:`Motion` of ``trajectory`` (see module docstring), skipping its first ``skip_ms``."""
     q_all = to_configurations(trajectory, robot, support_frame_id)
@@ -246,7 +316,7 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
         times = times[:-1]
         velocity_noise = np.zeros(model.nv)
         velocity_noise_cov = np.zeros((model.nv, model.nv))
-        smoothed, window = False, 0
+        smoothed, window, scale = False, 0, None
     else:
         period = float(np.median(dt))
         window, xi_dot = smoothing_window(xi, sigma_q, period, trajectory.source)
@@ -261,6 +331,8 @@ def prepare_motion(trajectory: JointTrajectory, robot: RobotModel, support_frame
         mask = robot.controlled_mask
         velocity_noise_cov = noise.cov * np.outer(mask, mask) * gain**2
         smoothed = True
+        scale = derivative_noise_scale(window, times.size)
     velocities = velocities * robot.controlled_mask
     rest = at_rest(xi, sigma_q, robot.controlled_mask)
-    return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed, window, rest)
+    return Motion(times, weights, configurations, velocities, velocity_noise, velocity_noise_cov, smoothed, window, rest,
+                  scale)

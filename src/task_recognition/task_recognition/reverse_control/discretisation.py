@@ -43,9 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.signal import savgol_coeffs, savgol_filter
+from scipy.signal import savgol_filter
 
-from ..motion import SMOOTHING_ORDER, Motion, encoder_quanta
+from ..motion import SMOOTHING_ORDER, FilterTerms, Motion, encoder_quanta, filter_gains
 from ..robot import RobotModel
 from ..trajectory import JointTrajectory, to_configurations
 
@@ -147,8 +147,9 @@ def velocity_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotMod
         return None if change is None else VelocityErrors(change[None], np.zeros(1))
     bias, offset = smoothing_errors(trajectory, motion, robot, support_frame_id, skip_ms)
     fields = [bias, offset]
-    shares = [_doubling_noise_share(motion.smoothing_window, _wider(motion.smoothing_window, motion.n_samples)),
-              _offset_noise_share(motion.smoothing_window)]
+    window, samples = motion.smoothing_window, motion.n_samples
+    shares = [_noise_share(((1.0, _wider(window, samples), 1), (-1.0, window, 1)), window, samples),  # the bias
+              _noise_share(((0.5, window, 2),), window, samples)]  # the held-velocity offset
     quantised = quantisation_error(trajectory, motion, robot, support_frame_id, skip_ms)
     if quantised is not None:  # the rounding error of a smooth path: no noise of its own
         fields.append(quantised)
@@ -161,23 +162,12 @@ def _wider(window: int, samples: int) -> int:
     return min(2 * window - 1, samples if samples % 2 else samples - 1)
 
 
-def _doubling_noise_share(window: int, wider: int) -> float:
-    """‖c_wider − c_window‖² / ‖c_window‖² for the centre derivative filters c: the white noise that the change
-    of :func:`smoothing_errors` carries, as a multiple of the noise of the velocity itself."""
-    narrow = savgol_coeffs(window, SMOOTHING_ORDER, deriv=1)
-    broad = savgol_coeffs(wider, SMOOTHING_ORDER, deriv=1)
-    pad = (wider - window) // 2
-    difference = broad - np.pad(narrow, (pad, pad))
-    return float(np.sum(difference**2) / np.sum(narrow**2))
-
-
-def _offset_noise_share(window: int) -> float:
-    """‖c₂/2‖² / ‖c₁‖² for the centre Savitzky–Golay filters of the first and second derivatives (unit sample
-    period): the white noise that the held-velocity offset of :func:`smoothing_errors` carries, as a multiple of
-    the noise of the velocity itself."""
-    first = savgol_coeffs(window, SMOOTHING_ORDER, deriv=1)
-    second = savgol_coeffs(window, SMOOTHING_ORDER, deriv=2)
-    return float(0.25 * np.sum(second**2) / np.sum(first**2))
+def _noise_share(terms: FilterTerms, window: int, samples: int) -> float:
+    """The white noise that an error field made by the Savitzky–Golay filter of ``terms`` (unit sample period)
+    carries, as a multiple of the noise of the velocity itself (the first-derivative filter of ``window``), both
+    summed over the ``samples`` with their edge rows (:func:`~task_recognition.motion.filter_gains`: within half a
+    window of either end both are several times their centre values, and not by the same factor)."""
+    return float(np.sum(filter_gains(terms, samples)) / np.sum(filter_gains(((1.0, window, 1),), samples)))
 
 
 def smoothing_errors(trajectory: JointTrajectory, motion: Motion, robot: RobotModel, support_frame_id: int,

@@ -92,12 +92,14 @@ def stack_fit(
     regressors: np.ndarray | None = None,
     upper: np.ndarray | None = None,
     errors: np.ndarray | None = None,
+    noise_weights: np.ndarray | None = None,
 ) -> StackFit:
     """The :class:`StackFit` of the blocks of ``rows`` (in order), from their one factorisation per sample.
 
     With G = L Lᵀ the Gram matrix of all rows (rows scaled to unit norm) and Y = L⁻¹ J [q̇ D e₁ … e_K], the
     moments explained by the first j rows are Σ_{i≤j} yᵢ yᵢᵀ. Same values as adding the blocks one by one to a
-    :class:`RowSpace`, at a fraction of the cost; used for reporting on every sample.
+    :class:`RowSpace`, at a fraction of the cost; used for reporting on every sample. The velocity noise left in
+    the rows' complement is integrated with ``noise_weights`` (default ``weights``; :attr:`Motion.noise_weights_s`).
     """
     c = 1 + (0 if regressors is None else regressors.shape[2])
     every = fit_columns(velocities, regressors, errors)
@@ -112,7 +114,7 @@ def stack_fit(
     if noise_cov.any():
         jac = rows.rows
         inside = np.trace(rows.inverse @ (jac @ noise_cov @ np.swapaxes(jac, 1, 2)), axis1=1, axis2=2)  # tr G⁻¹ J Σ Jᵀ
-        noise = float(np.sum(weights * (np.trace(noise_cov) - inside)))
+        noise = float(np.sum((weights if noise_weights is None else noise_weights) * (np.trace(noise_cov) - inside)))
     unique = unique_contributions(rows, velocities, weights, regressors, upper)
     return StackFit(values.tolist(), left[:c, :c], coefficients[-1], noise, np.diagonal(left)[c:].copy(), unique)
 

@@ -16,14 +16,21 @@ from ..motion import Motion
 from .discretisation import VelocityErrors
 from .row_space import RowSpace
 
-NOISE_SIGNIFICANCE = 4.0  # a task must explain this many times the noise energy of its dimensions
+# a task must explain this many times the noise energy of its dimensions. 4 while the velocity noise was counted
+# with the centre smoothing filter only (~1.3-1.4 times less than it is on mocap motions of 2-5 s: the edges, see
+# Motion.noise_scale): 3 keeps the threshold where it stood in noise actually present
+NOISE_SIGNIFICANCE = 3.0
 NOISE_FLOOR_FACTOR = 2.0  # ε = this many times the noise expected in the complement of the selected rows
 NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integration drift of "noiseless" data
 # A motion is explained when what the tasks leave is at most this many times the noise and errors expected in
 # their complement (ε's factor is NOISE_FLOOR_FACTOR, a margin for the selection's stopping rule: a residual
-# between the two is motion no task of the pool is significant on, not noise). Tuned on the mocap family, seed 0
-# (0.5 mm / 0.25°, 49 motions: correct sets ≤ 1.22, the one set missing a task 1.35).
-EXPLAINED_TOLERANCE = 1.3
+# between the two is motion no task of the pool is significant on, not noise). Tuned on the mocap family, seeds
+# 0, 1, 2 (0.5 mm / 0.25°, 49 motions each), with the velocity noise of the smoothing's edge rows counted
+# (Motion.noise_scale): the sets missing a task below the noise floor leave 1.095 (seed 1, 032), 1.099 (seed 1,
+# 016), 1.112, 1.186 (seed 2), 1.22 (seed 0, 008) times the noise expected, the right sets up to 1.08 (seed 0),
+# 1.10 (seed 1): the overlap is resolved toward never confidently wrong (right sets above it are flagged). It
+# was 1.3 with the edges left out (right sets up to 1.22 on seed 0, two wrong sets of seed 1 and 2 within it).
+EXPLAINED_TOLERANCE = 1.09
 
 
 @dataclass(frozen=True)
@@ -37,6 +44,7 @@ class NoiseFloor:
     user_epsilon: float | None  # the user's ε, if any
     errors: VelocityErrors | None = None  # systematic velocity errors (see .discretisation)
     smoothed: bool = False  # the motion was smoothed (its errors are estimates, counted as its noise is)
+    noise_weights: np.ndarray | None = None  # (T,) integration weights of the velocity noise (Motion.noise_weights_s)
 
     @classmethod
     def of(cls, motion: Motion, epsilon: float | None, errors: VelocityErrors | None = None) -> "NoiseFloor":
@@ -44,7 +52,7 @@ class NoiseFloor:
         (:func:`.discretisation.velocity_errors` of the full-rate motion, taken at ``motion``'s samples)."""
         floor = NUMERICAL_FLOOR * motion.motion_norm()
         return cls(motion.weights_s, motion.velocity_noise_cov, motion.noise_energy_per_dof(), floor, epsilon, errors,
-                   motion.smoothed)
+                   motion.smoothed, motion.noise_weights_s)
 
     def outside(self, space: RowSpace) -> np.ndarray:
         """(K,) Σ_t w_t ‖P e_kt‖² for each systematic velocity-error field: its part outside ``space``'s rows."""
@@ -75,13 +83,14 @@ class NoiseFloor:
     def complement_noise(self, space: RowSpace | None = None) -> float:
         """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space (None:
         no rows, the whole tangent space): Σ_t w_t (tr Σ − Σ_j q_jᵀ Σ q_j), with Σ the estimated velocity-noise
-        covariance."""
+        covariance, w_t the noise's weights (larger within half a smoothing window of either end)."""
         cov = self.noise_cov
         if not cov.any():
             return 0.0
         rows = space is not None and space.basis.shape[2]
         inside = np.sum(space.basis * (cov @ space.basis), axis=(1, 2)) if rows else 0.0
-        return float(np.sum(self.weights * (np.trace(cov) - inside)))
+        weights = self.weights if self.noise_weights is None else self.noise_weights
+        return float(np.sum(weights * (np.trace(cov) - inside)))
 
     def epsilon(self, space: RowSpace) -> float:
         """Noise floor of ∫‖P q̇‖² dt for the current row space: the noise and the discretisation error expected

@@ -162,7 +162,7 @@ class SelectionProblem:
         rows = self.rows_of(candidates, names)
         if rows is not None:
             return stack_fit(rows, motion.velocities, self.weights, motion.velocity_noise_cov, regressors, upper,
-                             None if errors is None else errors.fields)
+                             None if errors is None else errors.fields, motion.noise_weights_s)
         spaces = [self.space_of(candidates, names[:k]) for k in range(len(names) + 1)]  # the rank-revealing path
         last = spaces[-1]
         unique = self.unique_contributions(candidates, names)

@@ -157,7 +157,9 @@ def prune_once(
     refined while trying a substitution are kept even when the substitution is not."""
     noise = problem.noise
     exact = not problem.motion.smoothed
-    current = problem.space_of(candidates, chosen).residual_norm()
+    current_space = problem.space_of(candidates, chosen)
+    current = current_space.residual_norm()
+    explained_now = noise.explained(current_space)
     unique = problem.unique_contributions(candidates, chosen)
     at_floor = exact and current <= noise.epsilon(problem.space_of(candidates, chosen))  # the same for every name
     floors = problem.floors_without_each(candidates, chosen) if at_floor else None
@@ -182,12 +184,15 @@ def prune_once(
             if not noise.significant(space.residual_norm() - current, dim - candidates[smaller].dim):
                 return candidates, swapped
             # the smaller task may need another one to explain what the bigger one covered (head = gaze + CoM):
-            # keep the smaller explanation if it also reaches the noise floor with fewer task dimensions
+            # keep the smaller explanation if it also reaches the noise floor with fewer task dimensions — and, on
+            # noisy data, passes the verdict when the current set does: a set at ε's margin but above the noise is
+            # missing motion (mocap seed 0, random 031: left_screw -> left_grab at 1.93x the noise, {gaze,
+            # right_grab, left_screw} at 0.9x; on exact data the verdict is ε)
             completing, completed = forward(problem, candidates, swapped, exclude=frozenset([name]))
             completing, completed_space = space_with(problem, completing, completed, smaller)
-            if completing.dims(completed) < completing.dims(chosen) and completed_space.residual_norm() <= noise.epsilon(
-                completed_space
-            ):
+            if (completing.dims(completed) < completing.dims(chosen)
+                    and completed_space.residual_norm() <= noise.epsilon(completed_space)
+                    and (noise.explained(completed_space) or not explained_now)):
                 return completing, completed
             # exact data: the points refined on the way are kept (as before). On noisy data forward refines them for
             # the tasks it adds (_largest_significant), which a completion not taken must not leave behind (mocap
