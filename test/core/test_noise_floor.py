@@ -427,3 +427,31 @@ def test_on_noisy_data_a_substitution_does_not_trade_an_explained_set_for_one_ab
     result = recognize(motion.trajectory, pool)
     assert sorted(result.names) == sorted(motion.truth) == ["gaze", "left_screw", "right_grab"]
     assert result.explained
+
+
+@pytest.mark.parametrize("source", ["paper 2a", "pink+limits 9"])
+def test_on_exact_data_neither_the_significance_factor_nor_the_verdict_tolerance_plays_a_part(
+    pool: TaskPool, monkeypatch: pytest.MonkeyPatch, source: str
+):
+    """Exact data have no velocity noise: a task's significance is above round-off and discretisation errors, the
+    verdict is ε itself. So NOISE_SIGNIFICANCE and EXPLAINED_TOLERANCE (tuned on mocap) cannot change what exact
+    families get: the same result with both set to absurd values (sot_sim paper 2a; pink+limits seed 0 #009, bounds
+    and the identifiability search)."""
+    from sot_sim.scenarios import load_scenarios, simulate_scenario
+
+    from task_recognition.config import config_file
+    from task_recognition.reverse_control import noise_floor
+
+    if source == "paper 2a":
+        scenarios = load_scenarios(config_file("scenarios.yaml"))
+        trajectory = simulate_scenario(scenarios["2a"], pool, scenarios).trajectory(pool.robot.actuated_joints,
+                                                                                    pool.robot.root_nq)
+    else:
+        trajectory = _bench_motion(pool, "pink+limits", 9).trajectory
+    before = recognize(trajectory, pool)
+    monkeypatch.setattr(noise_floor, "NOISE_SIGNIFICANCE", 1e6)
+    monkeypatch.setattr(noise_floor, "EXPLAINED_TOLERANCE", 1e-6)
+    after = recognize(trajectory, pool)
+    assert not prepare_motion(trajectory, pool.robot, pool.support.frame_id).smoothed
+    assert (after.names, after.explained, after.warnings) == (before.names, before.explained, before.warnings)
+    assert (after.final_residual, after.epsilon) == (before.final_residual, before.epsilon)
