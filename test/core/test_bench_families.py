@@ -120,3 +120,22 @@ def test_cached_motions_of_different_families_and_mocap_levels_never_share_a_fil
     specs = [s for name in ("paper", "random", "mocap") for s in load_family(name).specs(3, 1)]
     paths = {accuracy.cache_path(s, "/cache") for s in specs}
     assert len(paths) == len(specs)
+
+
+def test_an_outside_pool_motion_is_recognised_without_one_of_its_tasks_and_reported_unexplained():
+    """The outside-pool family: a random stack recognised with a pool that lacks one of its true tasks and that
+    task's relatives (subsumed or subsuming); no subset of that pool explains the motion, so the result says so."""
+    from task_recognition.bench.outside_pool_family import related_tasks
+    from task_recognition.pool import load_pool
+
+    family = load_family("outside-pool")
+    spec = next(s for s in family.specs(1, 0) if s.params["base"] == "random")
+    pool = load_pool(POOL_FILE)
+    motion = family.build(spec, pool)
+    assert motion.pool_without and set(motion.pool_without) & set(motion.truth)
+    dropped = next(n for n in motion.truth if n in motion.pool_without)
+    assert motion.pool_without == related_tasks(pool, dropped)
+    case = evaluate(spec, ("robust",), POOL_FILE)
+    result = case.found["robust"]
+    assert not set(result.names) & set(motion.pool_without)
+    assert result.explained is False and result.unexplained_share > 0.0

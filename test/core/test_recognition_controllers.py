@@ -5,7 +5,6 @@ motion, and what each task alone explains."""
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -121,7 +120,7 @@ def test_a_motion_of_a_task_outside_the_pool_is_reported_unexplained(pool: TaskP
     left, instead of a confident answer."""
     scenarios = load_scenarios(config_dir / "scenarios.yaml")
     run = simulate_scenario(scenarios["2a"], pool, scenarios)  # right_grab, com, two_feet
-    reduced = replace(pool, tasks=[t for t in pool.tasks if t.name not in ("right_grab", "right_screw")])
+    reduced = pool.without(["right_grab", "right_screw"])
     result = recognize(_trajectory(run, pool), reduced)
     assert not result.explained
     assert result.unexplained_share > 1e3 * result.epsilon / result.motion_norm

@@ -23,7 +23,8 @@ File format::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,11 @@ class TaskPool:
                 return task
         msg = f"task pool {self.source} has no task {name!r} (has: {', '.join(self.names)})"
         raise ConfigError(msg)
+
+    def without(self, names: Iterable[str]) -> "TaskPool":
+        """This pool without the tasks ``names`` (the robot, support and regularisation shared)."""
+        drop = set(names)
+        return replace(self, tasks=[task for task in self.tasks if task.name not in drop])
 
     def subsumed_by(self, name: str) -> list[str]:
         """Names of pool tasks whose error is a function of task ``name``'s.

@@ -70,8 +70,9 @@ def evaluate(spec: MotionSpec, methods: tuple[str, ...], pool_file: str, cache: 
                 switch_times_s=list(motion.switch_times_s), truth_segments=[list(s) for s in motion.truth_segments],
                 info=dict(motion.info))
     if motion.excluded is None:
+        seen_with = pool.without(motion.pool_without) if motion.pool_without else pool
         for method in methods:
-            result = recognize(motion.trajectory, pool, RecognitionOptions(method=Method(method)))
+            result = recognize(motion.trajectory, seen_with, RecognitionOptions(method=Method(method)))
             result.first_iteration_fits = []
             case.found[method] = result
     return case

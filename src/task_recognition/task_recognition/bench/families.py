@@ -19,6 +19,8 @@ A family whose motions contain stack switches fills ``BenchMotion.switch_times_s
 the report then gives the share of true switch times found within :data:`SWITCH_TOLERANCE_S` by a segment
 boundary of the result. A motion that is not a fair test (the simulated robot fell, the physics diverged)
 is returned with ``excluded`` set to a one-word reason: counted and listed, never scored.
+A motion made with a task the pool lacks (the ``outside-pool`` family) names in ``BenchMotion.pool_without`` the
+pool tasks to remove before it is recognised.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ class BenchMotion:
     switch_times_s: list[float] = field(default_factory=list)  # true stack switches (from first sample)
     truth_segments: list[list[str]] = field(default_factory=list)  # truth per constant stack, if switches
     info: dict[str, float] = field(default_factory=dict)  # per-motion measurements (e.g. physics tracking RMS)
+    pool_without: list[str] = field(default_factory=list)  # pool tasks removed for its recognition (outside-pool)
 
 
 def infeasible_motion(spec: MotionSpec, pool: TaskPool) -> BenchMotion:
@@ -100,6 +103,7 @@ FAMILIES: dict[str, str] = {
     "physics-nominal": "task_recognition.bench.physics_family:PHYSICS_NOMINAL",
     "physics-soft": "task_recognition.bench.physics_family:PHYSICS_SOFT",
     "physics-stiff": "task_recognition.bench.physics_family:PHYSICS_STIFF",
+    "outside-pool": "task_recognition.bench.outside_pool_family:OUTSIDE_POOL",
 }
 
 
