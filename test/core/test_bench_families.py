@@ -139,3 +139,20 @@ def test_an_outside_pool_motion_is_recognised_without_one_of_its_tasks_and_repor
     result = case.found["robust"]
     assert not set(result.names) & set(motion.pool_without)
     assert result.explained is False and result.unexplained_share > 0.0
+
+
+def test_a_motion_cached_before_a_field_was_added_gets_its_default(tmp_path):
+    """Caches outlive code: a BenchMotion pickled without a later field (here pool_without) loads with its default."""
+    import numpy as np
+
+    from task_recognition.bench.families import BenchMotion
+    from task_recognition.trajectory import JointTrajectory
+
+    trajectory = JointTrajectory(np.array([0.0, 0.005]), ["j"], np.zeros((2, 1)), None, source="test")
+    motion = BenchMotion("old", trajectory, ["com"], {}, {})
+    state = dict(motion.__dict__)
+    del state["pool_without"]
+    restored = BenchMotion.__new__(BenchMotion)
+    restored.__setstate__(state)
+    assert restored.pool_without == [] and restored.truth == ["com"]
+    assert pickle.loads(pickle.dumps(motion)).pool_without == []

@@ -26,7 +26,7 @@ pool tasks to remove before it is recognised.
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, Protocol
 
 import numpy as np
@@ -62,6 +62,15 @@ class BenchMotion:
     truth_segments: list[list[str]] = field(default_factory=list)  # truth per constant stack, if switches
     info: dict[str, float] = field(default_factory=dict)  # per-motion measurements (e.g. physics tracking RMS)
     pool_without: list[str] = field(default_factory=list)  # pool tasks removed for its recognition (outside-pool)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A motion cached (pickled) before a field was added gets that field's default."""
+        for f in fields(self):
+            if f.name not in state and f.default_factory is not MISSING:
+                state[f.name] = f.default_factory()
+            elif f.name not in state and f.default is not MISSING:
+                state[f.name] = f.default
+        self.__dict__.update(state)
 
 
 def infeasible_motion(spec: MotionSpec, pool: TaskPool) -> BenchMotion:
