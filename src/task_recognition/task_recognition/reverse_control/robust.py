@@ -161,7 +161,7 @@ def prune_once(
     current = current_space.residual_norm()
     explained_now = noise.explained(current_space)
     unique = problem.unique_contributions(candidates, chosen)
-    at_floor = exact and current <= noise.epsilon(problem.space_of(candidates, chosen))  # the same for every name
+    at_floor = exact and current <= noise.epsilon(current_space)  # the same for every name
     floors = problem.floors_without_each(candidates, chosen) if at_floor else None
     for name in reversed(chosen):
         dim = candidates[name].dim
