@@ -112,6 +112,23 @@ def test_residual_and_error_fields_without_each_block_equal_those_of_row_spaces_
         np.testing.assert_allclose(outside[i - 1], expected, rtol=1e-9)
 
 
+def test_triangular_inverse_in_place_is_lapacks_of_each_factor_bit_for_bit() -> None:
+    """lower_triangular_inverse inverts a copy in place (speed): every matrix equals LAPACK's dtrtri of that factor
+    alone, as a fresh copy, bit for bit, and the factors handed over are left as they were."""
+    from scipy.linalg.lapack import dtrtri
+
+    rng = np.random.default_rng(RNG_SEED)
+    for m in (1, 6, 13, 27):
+        rows = rng.normal(size=(9, m, m + 8))
+        rows /= np.linalg.norm(rows, axis=2, keepdims=True)
+        lower = np.linalg.cholesky(rows @ np.swapaxes(rows, 1, 2))
+        before = lower.copy()
+        inverse = lower_triangular_inverse(lower)
+        one_by_one = np.array([dtrtri(np.array(l.T, order="F"), lower=0)[0].T for l in lower])
+        assert np.array_equal(inverse.view(np.int64), one_by_one.view(np.int64))
+        assert np.array_equal(lower, before)
+
+
 def test_triangular_inverse_is_the_inverse_and_lower_triangular() -> None:
     """For small and large sizes, even and odd: L⁻¹ L = I to round-off,
     exact zeros above the diagonal, and the LU inverse's values to round-off (Cholesky factors of unit-row Gram

@@ -455,3 +455,54 @@ def test_on_exact_data_neither_the_significance_factor_nor_the_verdict_tolerance
     assert not prepare_motion(trajectory, pool.robot, pool.support.frame_id).smoothed
     assert (after.names, after.explained, after.warnings) == (before.names, before.explained, before.warnings)
     assert (after.final_residual, after.epsilon) == (before.final_residual, before.epsilon)
+
+
+def _at_position_limit_by_loop(dist: np.ndarray) -> np.ndarray:
+    """The definition of bounds._at_position_limit, sample by sample from the end (the loop it replaced)."""
+    from task_recognition.reverse_control.bounds import DAMPED_RATIO, POSITION_BOUND_RAD
+
+    near = dist < POSITION_BOUND_RAD
+    out = near | np.append(near[1:], near[-1])
+    ratio = np.divide(dist[1:], dist[:-1], out=np.full(dist.size - 1, np.nan), where=dist[:-1] > 0.0)
+    for t in range(dist.size - 3, -1, -1):
+        if out[t + 1] and not out[t] and 0.0 < ratio[t] < 1.0 and abs(ratio[t] - ratio[t + 1]) <= DAMPED_RATIO * ratio[t + 1]:
+            out[t] = True
+    return out
+
+
+def _chatter_by_loop(bounded: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The definition of bounds._chatter, sample by sample forward then backward (the loops it replaced)."""
+    out = bounded.copy()
+    reversed_ = v[1:] * v[:-1] < 0.0
+    for t in range(1, out.shape[0]):
+        out[t] |= out[t - 1] & reversed_[t - 1]
+    for t in range(out.shape[0] - 2, -1, -1):
+        out[t] |= out[t + 1] & reversed_[t]
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_position_limits_and_chatter_without_loops_are_their_sample_by_sample_definitions(seed: int):
+    """bounds._at_position_limit and bounds._chatter find runs without a loop over the samples (speed): on random
+    distances to a limit (damped approaches of several lengths, free steps, zero and negative distances) and
+    random velocity signs with bounded samples, they mark exactly the samples their loops did."""
+    from task_recognition.reverse_control.bounds import POSITION_BOUND_RAD, _at_position_limit, _chatter
+
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        pieces = []
+        while sum(p.size for p in pieces) < 60:
+            kind = rng.integers(4)
+            if kind == 0:  # a damped approach (the same ratio at every step), ending near the limit or not
+                pieces.append(rng.uniform(1, 30) * POSITION_BOUND_RAD * rng.uniform(0.3, 0.9) ** np.arange(rng.integers(1, 12)))
+            elif kind == 1:
+                pieces.append(rng.uniform(-0.1, 5.0, rng.integers(1, 6)) * POSITION_BOUND_RAD)
+            elif kind == 2:
+                pieces.append(np.zeros(rng.integers(1, 3)))
+            else:
+                pieces.append(rng.uniform(0.0, 0.05, rng.integers(1, 8)))
+        dist = np.concatenate(pieces)[: rng.integers(3, 61)]
+        assert np.array_equal(_at_position_limit(dist), _at_position_limit_by_loop(dist))
+        v = rng.choice([-1.0, 0.0, 1.0], p=[0.45, 0.1, 0.45], size=(rng.integers(2, 50), 4)) * rng.uniform(0.1, 1.0)
+        bounded = rng.random(v.shape) < rng.choice([0.02, 0.1, 0.4])
+        assert np.array_equal(_chatter(bounded, v), _chatter_by_loop(bounded, v))

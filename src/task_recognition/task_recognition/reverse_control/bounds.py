@@ -104,26 +104,40 @@ def joint_bounds(motion: Motion, robot: RobotModel) -> JointBounds:
 
 def _at_position_limit(dist: np.ndarray) -> np.ndarray:
     """(T,) bool: samples of one joint held by a limit at distance ``dist`` (T,): within :data:`POSITION_BOUND_RAD` at
-    the start or the end of the step, or on a damped approach to such a step (see the module docstring)."""
+    the start or the end of the step, or on a damped approach to such a step (see the module docstring): a run of
+    steps t that each shrink the distance by the factor of the next one, up to a step held by the limit."""
     near = dist < POSITION_BOUND_RAD
-    out = near | np.append(near[1:], near[-1])
+    held = near | np.append(near[1:], near[-1])
     ratio = np.divide(dist[1:], dist[:-1], out=np.full(dist.size - 1, np.nan), where=dist[:-1] > 0.0)  # (T-1,) step t
-    for t in range(dist.size - 3, -1, -1):
-        if out[t + 1] and not out[t] and 0.0 < ratio[t] < 1.0 and abs(ratio[t] - ratio[t + 1]) <= DAMPED_RATIO * ratio[t + 1]:
-            out[t] = True
-    return out
+    damped = np.zeros(dist.size, dtype=bool)  # step t shrinks the distance as step t+1 does (t ≤ T-3)
+    damped[:-2] = (0.0 < ratio[:-1]) & (ratio[:-1] < 1.0) & (np.abs(ratio[:-1] - ratio[1:]) <= DAMPED_RATIO * ratio[1:])
+    return _runs_into(held, damped)
+
+
+def _runs_into(held: np.ndarray, link: np.ndarray) -> np.ndarray:
+    """(T, ...) bool: ``held``, and every sample t from which a run of ``link`` samples t, t+1, …, s−1 reaches a
+    sample s that is ``held`` (along the first axis; each column alone) — the fixed point of ``out[t] |= link[t]
+    & out[t+1]`` taken from the last sample back, without the loop: the first held sample at or after t comes
+    no later than the first sample that is not a link (the last sample is none)."""
+    count = held.shape[0]
+    index = np.arange(count).reshape((count,) + (1,) * (held.ndim - 1))
+    never = np.full(held.shape, count)
+    first_held = np.minimum.accumulate(np.where(held, index, never)[::-1], axis=0)[::-1]
+    breaks = ~link
+    breaks[-1] = True  # the last sample links to none
+    first_break = np.minimum.accumulate(np.where(breaks, index, never)[::-1], axis=0)[::-1]
+    return first_held <= first_break
 
 
 def _chatter(bounded: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``bounded`` (T, nv) extended, coordinate by coordinate, along every run of velocity reversals (sign changes
-    of ``v`` from one sample to the next) that starts or ends at a bounded sample."""
-    out = bounded.copy()
-    reversed_ = v[1:] * v[:-1] < 0.0  # (T-1, nv): the velocity reverses from t to t+1
-    for t in range(1, out.shape[0]):  # forward: a reversal after a sample at a bound or in its chatter
-        out[t] |= out[t - 1] & reversed_[t - 1]
-    for t in range(out.shape[0] - 2, -1, -1):  # backward: the chatter that leads to a bound
-        out[t] |= out[t + 1] & reversed_[t]
-    return out
+    of ``v`` from one sample to the next) that starts or ends at a bounded sample: forward, a sample reached from a
+    bounded one by reversals at every step (``out[t] |= out[t-1] & reversed[t-1]``), then backward, a sample from
+    which reversals at every step reach one of those (``out[t] |= out[t+1] & reversed[t]``)."""
+    reversed_ = np.zeros(bounded.shape, dtype=bool)
+    reversed_[:-1] = v[1:] * v[:-1] < 0.0  # (T, nv): the velocity reverses from t to t+1 (none after the last)
+    forward = _runs_into(bounded[::-1], np.roll(reversed_, 1, axis=0)[::-1])[::-1]  # reversed[t-1] links t to t-1
+    return _runs_into(forward, reversed_)
 
 
 def _at_common_speed_share(v: np.ndarray, robot: RobotModel) -> np.ndarray:

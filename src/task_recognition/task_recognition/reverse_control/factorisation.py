@@ -40,15 +40,17 @@ def _cholesky(gram: np.ndarray) -> np.ndarray:
 def lower_triangular_inverse(lower: np.ndarray) -> np.ndarray:
     """L⁻¹ of lower-triangular matrices L (T, m, m): LAPACK's triangular inverse ``dtrtri`` (≈ m³/3 flops, against
     the ≈ 8m³/3 of an LU inverse; numpy's batched linear algebra has no triangular inverse), sample by sample.
-    Each Lᵀ is handed over as the upper-triangular matrix it is, in the column-major order LAPACK reads, so no
-    copy is made on the way in; the result is exactly lower-triangular (the Cholesky factor's zeros above the
+    Each Lᵀ of a copy of ``lower`` is handed over as the upper-triangular matrix it is, in the column-major order
+    LAPACK reads, and inverted in place there ((Lᵀ)⁻¹ = (L⁻¹)ᵀ: the copy then holds L⁻¹), so no other copy is
+    made on the way in or out; the result is exactly lower-triangular (the Cholesky factor's zeros above the
     diagonal are kept) and equal to the LU inverse to round-off. ``LinAlgError`` for a zero on the diagonal."""
-    out = np.empty_like(lower)
-    for k, upper in enumerate(np.swapaxes(lower, 1, 2)):  # Lᵀ (F-ordered views of the C-ordered L)
-        inverse, info = dtrtri(upper, lower=0)  # (Lᵀ)⁻¹ = (L⁻¹)ᵀ
+    out = lower.copy()
+    for k, upper in enumerate(np.swapaxes(out, 1, 2)):  # Lᵀ (F-ordered views of the C-ordered copy)
+        inverse, info = dtrtri(upper, lower=0, overwrite_c=1)
         if info:
             raise np.linalg.LinAlgError(f"triangular factor singular at sample {k}")
-        out[k] = inverse.T
+        if inverse is not upper:  # the wrapper copied after all (another layout): write the inverse back
+            upper[...] = inverse
     return out
 
 

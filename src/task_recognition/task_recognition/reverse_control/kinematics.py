@@ -89,14 +89,24 @@ def pool_kinematics(
     count = motion.configurations.shape[0]
     computed = np.ones(count, dtype=bool) if known is None else np.arange(count) % known[1] != 0
     samples = frame_samples(robot, motion.configurations[computed], [support, *tasks.values()], data)
-    jac = {name: stacked_jacobian(task, samples) * mask for name, task in tasks.items() if not isinstance(task, GazeTask)}
+    jac = {name: _masked(task, samples, mask) for name, task in tasks.items() if not isinstance(task, GazeTask)}
     gaze = [name for name, task in tasks.items() if isinstance(task, GazeTask)]
     frame = {name: tasks[name].frame_id for name in gaze}
     rot = {name: samples.rotations[frame[name]] for name in gaze}
     pos = {name: samples.translations[frame[name]] for name in gaze}
     cam = {name: samples.jacobians[frame[name]] * mask for name in gaze}
-    kin = PoolKinematics(tasks, initial, jac, rot, pos, cam, stacked_jacobian(support, samples) * mask)
+    kin = PoolKinematics(tasks, initial, jac, rot, pos, cam, _masked(support, samples, mask))
     return kin if known is None else _interleaved(kin, known[0], computed)
+
+
+def _masked(task: Task, samples: FrameSamples, mask: np.ndarray) -> np.ndarray:
+    """``stacked_jacobian(task, samples) * mask``: in place where the stacked Jacobian is a product of its own (no
+    copy), on a copy where it is an array of ``samples`` (the CoM's, which another task may read too)."""
+    jacobian = stacked_jacobian(task, samples)
+    if jacobian is samples.com_jacobian:
+        return jacobian * mask
+    jacobian *= mask
+    return jacobian
 
 
 def _interleaved(computed: PoolKinematics, known: PoolKinematics, at: np.ndarray) -> PoolKinematics:
