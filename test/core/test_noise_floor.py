@@ -506,3 +506,25 @@ def test_position_limits_and_chatter_without_loops_are_their_sample_by_sample_de
         v = rng.choice([-1.0, 0.0, 1.0], p=[0.45, 0.1, 0.45], size=(rng.integers(2, 50), 4)) * rng.uniform(0.1, 1.0)
         bounded = rng.random(v.shape) < rng.choice([0.02, 0.1, 0.4])
         assert np.array_equal(_chatter(bounded, v), _chatter_by_loop(bounded, v))
+
+
+def test_the_error_fields_outside_a_row_space_are_computed_once_per_space_and_are_the_projection(monkeypatch):
+    """NoiseFloor.outside_per_sample is asked several times of the same row space by the selection (speed): it is
+    computed once per row space, w_t ‖P e_t‖² of each field, whatever a caller does with the array it gets; another
+    row space gets its own."""
+    rng = np.random.default_rng(5)
+    t, nv = 30, 7
+    weights = np.full(t, 0.01)
+    fields = rng.normal(size=(2, t, nv))
+    noise = NoiseFloor(weights, np.zeros((nv, nv)), 0.0, 0.0, None, VelocityErrors(fields, np.zeros(2)))
+    base = RowSpace(rng.normal(size=(t, nv)), weights)
+    spaces = [base.added(rng.normal(size=(t, 2, nv))), base.added(rng.normal(size=(t, 3, nv)))]
+    computed = []
+    original = NoiseFloor._outside_per_sample
+    monkeypatch.setattr(NoiseFloor, "_outside_per_sample", lambda self, space: computed.append(space) or original(self, space))
+    for space in spaces + spaces:
+        out = noise.outside_per_sample(space)
+        inside = np.einsum("tnk,ftn->ftk", space.basis, fields)
+        np.testing.assert_allclose(out, weights * (np.sum(fields**2, axis=2) - np.sum(inside**2, axis=2)), rtol=1e-12)
+        out[:] = -1.0  # the caller's copy
+    assert computed == spaces

@@ -8,7 +8,8 @@ overrides it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import weakref
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -45,6 +46,10 @@ class NoiseFloor:
     errors: VelocityErrors | None = None  # systematic velocity errors (see .discretisation)
     smoothed: bool = False  # the motion was smoothed (its errors are estimates, counted as its noise is)
     noise_weights: np.ndarray | None = None  # (T,) integration weights of the velocity noise (Motion.noise_weights_s)
+    # :meth:`outside_per_sample` of each row space asked for while it lives (a row space is never changed in place;
+    # keyed by identity, weakly: a row space is not kept alive for it)
+    _outside: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary, init=False, repr=False,
+                                                compare=False)
 
     @classmethod
     def of(cls, motion: Motion, epsilon: float | None, errors: VelocityErrors | None = None) -> "NoiseFloor":
@@ -59,9 +64,17 @@ class NoiseFloor:
         return np.sum(self.outside_per_sample(space), axis=1)
 
     def outside_per_sample(self, space: RowSpace) -> np.ndarray:
-        """(K, T) w_t ‖P e_kt‖² for each systematic velocity-error field at each sample (:meth:`outside`)."""
+        """(K, T) w_t ‖P e_kt‖² for each systematic velocity-error field at each sample (:meth:`outside`; computed
+        once per row space: the selection asks for it of the same space several times)."""
         if self.errors is None:
             return np.zeros((0, self.weights.size))
+        known = self._outside.get(space)
+        if known is None:
+            known = self._outside[space] = self._outside_per_sample(space)
+        return known.copy()
+
+    def _outside_per_sample(self, space: RowSpace) -> np.ndarray:
+        """:meth:`outside_per_sample`, computed."""
         out = []
         for d in self.errors.fields:
             inside = np.einsum("tnk,tn->tk", space.basis, d) if space.basis.shape[2] else np.zeros((d.shape[0], 0))
