@@ -484,8 +484,9 @@ def _chatter_by_loop(bounded: np.ndarray, v: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("seed", range(6))
 def test_position_limits_and_chatter_without_loops_are_their_sample_by_sample_definitions(seed: int):
     """bounds._at_position_limit and bounds._chatter find runs without a loop over the samples (speed): on random
-    distances to a limit (damped approaches of several lengths, free steps, zero and negative distances) and
-    random velocity signs with bounded samples, they mark exactly the samples their loops did."""
+    distances to a limit (damped approaches of several lengths, free steps, zero and negative distances; one joint,
+    or several as columns) and random velocity signs with bounded samples, they mark exactly the samples their
+    loops did."""
     from task_recognition.reverse_control.bounds import POSITION_BOUND_RAD, _at_position_limit, _chatter
 
     rng = np.random.default_rng(seed)
@@ -503,6 +504,8 @@ def test_position_limits_and_chatter_without_loops_are_their_sample_by_sample_de
                 pieces.append(rng.uniform(0.0, 0.05, rng.integers(1, 8)))
         dist = np.concatenate(pieces)[: rng.integers(3, 61)]
         assert np.array_equal(_at_position_limit(dist), _at_position_limit_by_loop(dist))
+        columns = np.stack([dist, dist[::-1], rng.permutation(dist)], axis=1)  # several joints at once: each alone
+        assert np.array_equal(_at_position_limit(columns), np.stack([_at_position_limit_by_loop(c) for c in columns.T], axis=1))
         v = rng.choice([-1.0, 0.0, 1.0], p=[0.45, 0.1, 0.45], size=(rng.integers(2, 50), 4)) * rng.uniform(0.1, 1.0)
         bounded = rng.random(v.shape) < rng.choice([0.02, 0.1, 0.4])
         assert np.array_equal(_chatter(bounded, v), _chatter_by_loop(bounded, v))

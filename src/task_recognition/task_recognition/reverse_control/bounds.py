@@ -72,23 +72,18 @@ def joint_bounds(motion: Motion, robot: RobotModel) -> JointBounds:
     """The bounds active along ``motion`` and their sides (controlled 1-DoF joints only)."""
     model = robot.model
     q, v = motion.configurations, motion.velocities
+    iq, iv, limited = _bounded_joints(robot)
     position = np.zeros(v.shape)  # the side of a position limit the joint is at (+1 upper, −1 lower)
+    lo, hi = model.lowerPositionLimit[iq[limited]], model.upperPositionLimit[iq[limited]]
+    upper = _at_position_limit(hi - q[:, iq[limited]])  # (T, joints with limits), each column alone
+    lower = _at_position_limit(q[:, iq[limited]] - lo)
+    position[:, iv[limited]] = np.where(lower, -1.0, np.where(upper, 1.0, 0.0))  # the lower limit's side wins
     speed = np.zeros(v.shape, dtype=bool)  # at a velocity bound (its side: the velocity's sign)
-    for jid in range(1, model.njoints):
-        joint = model.joints[jid]
-        if joint.nq != 1 or joint.nv != 1 or robot.controlled_mask[joint.idx_v] == 0.0:
-            continue
-        iq, iv = joint.idx_q, joint.idx_v
-        lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
-        if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
-            for limit_side, dist in ((1.0, hi - q[:, iq]), (-1.0, q[:, iq] - lo)):
-                position[_at_position_limit(dist), iv] = limit_side
-        top = float(np.abs(v[:, iv]).max())
-        if top <= 0.0:
-            continue
-        plateau = np.abs(v[:, iv]) >= (1.0 - SPEED_PLATEAU) * top
-        if np.count_nonzero(plateau) >= PLATEAU_SAMPLES:
-            speed[:, iv] = plateau
+    speeds = np.abs(v[:, iv])
+    top = speeds.max(axis=0)  # each joint's largest speed
+    plateau = speeds >= (1.0 - SPEED_PLATEAU) * top
+    kept = (top > 0.0) & (np.count_nonzero(plateau, axis=0) >= PLATEAU_SAMPLES)
+    speed[:, iv[kept]] = plateau[:, kept]
     speed |= _at_common_speed_share(v, robot)
     held = (position != 0.0) | speed
     side = np.where(speed, np.sign(v), position)
@@ -102,14 +97,27 @@ def joint_bounds(motion: Motion, robot: RobotModel) -> JointBounds:
     return JointBounds(active, np.where(active & ~reverses, side, 0.0).astype(np.int8))
 
 
+def _bounded_joints(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The controlled 1-DoF joints: their configuration and velocity indices, and whether each has finite
+    position limits (upper above lower)."""
+    model = robot.model
+    joints = [model.joints[j] for j in range(1, model.njoints)]
+    joints = [j for j in joints if j.nq == 1 and j.nv == 1 and robot.controlled_mask[j.idx_v] != 0.0]
+    iq = np.array([j.idx_q for j in joints], dtype=int)
+    iv = np.array([j.idx_v for j in joints], dtype=int)
+    lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
+    return iq, iv, np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+
+
 def _at_position_limit(dist: np.ndarray) -> np.ndarray:
-    """(T,) bool: samples of one joint held by a limit at distance ``dist`` (T,): within :data:`POSITION_BOUND_RAD` at
-    the start or the end of the step, or on a damped approach to such a step (see the module docstring): a run of
-    steps t that each shrink the distance by the factor of the next one, up to a step held by the limit."""
+    """(T, ...) bool: samples of a joint held by a limit at distance ``dist`` (T, ...; each column a joint of its
+    own): within :data:`POSITION_BOUND_RAD` at the start or the end of the step, or on a damped approach to such a
+    step (see the module docstring): a run of steps t that each shrink the distance by the factor of the next
+    one, up to a step held by the limit."""
     near = dist < POSITION_BOUND_RAD
-    held = near | np.append(near[1:], near[-1])
-    ratio = np.divide(dist[1:], dist[:-1], out=np.full(dist.size - 1, np.nan), where=dist[:-1] > 0.0)  # (T-1,) step t
-    damped = np.zeros(dist.size, dtype=bool)  # step t shrinks the distance as step t+1 does (t ≤ T-3)
+    held = near | np.concatenate([near[1:], near[-1:]])
+    ratio = np.divide(dist[1:], dist[:-1], out=np.full(dist[1:].shape, np.nan), where=dist[:-1] > 0.0)  # step t
+    damped = np.zeros(dist.shape, dtype=bool)  # step t shrinks the distance as step t+1 does (t ≤ T-3)
     damped[:-2] = (0.0 < ratio[:-1]) & (ratio[:-1] < 1.0) & (np.abs(ratio[:-1] - ratio[1:]) <= DAMPED_RATIO * ratio[1:])
     return _runs_into(held, damped)
 
