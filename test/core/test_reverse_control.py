@@ -10,8 +10,11 @@ from task_recognition.motion import estimate_position_noise, prepare_motion
 from task_recognition.results import Method
 from task_recognition.reverse_control import RecognitionOptions, recognize
 from task_recognition.reverse_control.behaviour import fit_behaviour
-from task_recognition.reverse_control.gaze_point import estimate_gaze_point
+from task_recognition.reverse_control.candidates import build_candidates
+from task_recognition.reverse_control.gaze_point import diverged, estimate_gaze_point
 from task_recognition.reverse_control.kinematics import pool_kinematics
+from task_recognition.reverse_control.problem import SelectionProblem
+from task_recognition.reverse_control.robust import space_with
 from task_recognition.reverse_control.row_space import RowSpace
 
 
@@ -107,6 +110,25 @@ def test_gazed_point_is_recovered(runs, module_pool):
     result = recognize(trajectory_of(run, pool), pool)
     gaze = next(t for t in result.tasks if t.name == "gaze")
     assert np.linalg.norm(np.array(gaze.target[:3]) - truth) < 0.01
+
+
+def test_a_gazed_point_that_diverged_is_refined_again_from_the_optical_axis(runs, module_pool):
+    """A gazed point ten thousand kilometres away (where the image-path fit ends on pink+limits seed 1, motion 049,
+    and a refinement from it stays: the residual keeps falling as the point recedes) is not a start the true set's
+    point is found from: the set's refinement restarts from the last optical axis and finds the true point, the
+    true set explained to its floor (paper motion 1; before, the point stayed 6·10⁶ m away, 1.8·10⁻⁴ of the motion
+    unexplained)."""
+    pool, run = module_pool, runs["1"]
+    motion = prepare_motion(trajectory_of(run, pool), pool.robot, pool.support.frame_id).every(8)
+    kin = pool_kinematics(motion, pool)
+    truth = [gt.name for gt in run.ground_truth]
+    point = np.array(next(gt.target for gt in run.ground_truth if gt.name == "gaze")[:3])
+    far = kin.camera_positions["gaze"][-1] + 1e7 * kin.camera_rotations["gaze"][-1][:, 2]
+    assert diverged(kin, "gaze", far) and not diverged(kin, "gaze", point)
+    problem = SelectionProblem(motion, kin, None)
+    candidates, space = space_with(problem, build_candidates(kin, motion, {"gaze": far}), truth, "gaze")
+    assert np.linalg.norm(candidates.gaze_points["gaze"] - point) < 1e-4  # [m]
+    assert space.residual_norm() <= problem.noise.epsilon(space)
 
 
 @pytest.mark.parametrize("scenario_id", ["1", "2a", "2b", "3a", "3b", "4a", "4b", "5a", "5b"])

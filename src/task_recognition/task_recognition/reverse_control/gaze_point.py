@@ -184,6 +184,20 @@ def refine_gaze_point_on_axis(kin: PoolKinematics, name: str, start: np.ndarray,
     return None
 
 
+def diverged(kin: PoolKinematics, name: str, point: np.ndarray) -> bool:
+    """Whether ``point``, gazed at by ``name``, is farther than :data:`DIVERGED_DEPTH_M` from the camera at every
+    sample: not a fit but where Levenberg–Marquardt ends when the residual keeps falling as the point recedes (its
+    gaze rows tend to the camera's rotation rows). Where joints at bounds hide most of the motion the image-path
+    estimate ends there (pink+limits, seed 1, motion 049: 7·10⁷ m, the true point 2.9 m away on the last optical
+    axis), and a refinement from it stays there."""
+    return bool(kin.camera_points(name, point)[:, 2].min() > DIVERGED_DEPTH_M)
+
+
+# [m] a gazed point this far away at every sample has diverged: 100 times the farthest start depth of the image-path
+# fit (START_DEPTHS_M); the robot's gaze targets lie within a few metres (sot_sim's random stacks: 1-3 m ahead)
+DIVERGED_DEPTH_M = 100.0 * START_DEPTHS_M[-1]
+
+
 def _row_space_residuals(kin: PoolKinematics, name: str, others: RowSpace) -> Callable[[np.ndarray], np.ndarray]:
     """Points (B, 3) gazed at by ``name`` -> the weighted residuals (B, T nv) of ``others`` plus its gaze rows."""
     sqrt_w = np.sqrt(others.weights)[:, None]

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from ..pool import TaskPool
 from .candidates import Candidates
-from .gaze_point import refine_gaze_point
+from .gaze_point import diverged, refine_gaze_point, refine_gaze_point_on_axis
 from .problem import SelectionProblem
 from .row_space import RowSpace
 from .separation import Separation, covers, refined_space, select_by_separation
@@ -232,6 +232,10 @@ def space_with(
         other_space = start if other is None else others.added(problem.kin.gaze_jacobian(added, other))
         if other_space.residual_norm() < best.residual_norm():
             point = first if other is None else other
+    kept = candidates.gaze_points[added] if point is None else point
+    if diverged(problem.kin, added, kept):  # a walk out along a flat valley, not a fit: from the optical axis too
+        restart = refine_gaze_point_on_axis(problem.kin, added, kept, others)
+        point = point if restart is None else restart
     if point is None:
         return candidates, current
     candidates = candidates.with_gaze_point(added, point, problem.kin, problem.motion)
