@@ -19,4 +19,7 @@ regularisation:     # the posture task of real whole-body controllers (lowest le
   type: posture
   references: [first_sample, half_sitting]
 servo_lag:          # the measured joints lag the commanded ones through position servos (reverse_control/servo_lag.py):
-  max_time_constant_s: 0.1   # bound of the slowest servo's time constant d/k = 2ζ√(I/k) [s]; 1/τ_max above every task gain
+  max_time_constant_s: 0.1   # bound of each group's slowest servo's time constant d/k = 2ζ√(I/k) [s]; 1/τ_max above every task gain
+  groups:           # servos of one stiffness (joint-name prefixes): the legs carry the robot, the upper body may be softer
+    legs: [leg]
+    upper_body: [torso, arm, gripper, head]

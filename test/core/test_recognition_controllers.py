@@ -77,9 +77,10 @@ def test_stack_with_a_posture_level_is_recognised_and_its_gain_recovered(pool: T
 
 
 def test_regularisation_has_no_capacity_to_explain_a_missing_task(pool: TaskPool, config_dir):
-    """The posture's global unknowns explain almost nothing of a task's motion, and the servo lag's one bounded
-    unknown at most what its bound allows: along a missing task of gain λ (q̈ = −λ q̇), q̇ + τ q̈ keeps at least
-    (1 − τ_max λ)² of its energy. The true set without one of its tasks stays far above the floor."""
+    """The posture's global unknowns explain almost nothing of a task's motion, and the servo lag's bounded
+    unknowns (one per servo group, each joint in one group) at most what their bound allows: along a missing task
+    of gain λ (q̈ = −λ q̇), q̇ + τ_g q̈ keeps at least (1 − τ_max λ)² of its energy on every joint. The true set
+    without one of its tasks stays far above the floor."""
     scenarios = load_scenarios(config_dir / "scenarios.yaml")
     run = simulate_scenario(scenarios["2a"], pool, scenarios)  # right_grab (gain 2.0), com, two_feet
     result = recognize(_trajectory(run, pool), pool)
@@ -89,7 +90,7 @@ def test_regularisation_has_no_capacity_to_explain_a_missing_task(pool: TaskPool
     motion = prepare_motion(_trajectory(run, pool), pool.robot, pool.support.frame_id)
     kin = pool_kinematics(motion, pool)
     reg = regularisation_columns(motion, pool)
-    assert reg.lag and reg.posture_columns == reg.columns.shape[2] - 1
+    assert reg.lag and reg.posture_columns == reg.columns.shape[2] - reg.lags
 
     def residual(columns, upper):
         return RowSpace(motion.velocities, motion.weights_s, columns, upper).added(kin.support).added(kin.jacobians["com"]).residual_norm()

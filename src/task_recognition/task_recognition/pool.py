@@ -16,7 +16,10 @@ File format::
       type: posture
       references: [first_sample, half_sitting]   # the first sample and/or named SRDF states
     servo_lag:                    # optional: the joints lag the commanded ones through position servos
-      max_time_constant_s: 0.1    # bound of the slowest servo's time constant (reverse_control.servo_lag)
+      max_time_constant_s: 0.1    # bound of each group's slowest servo's time constant (reverse_control.servo_lag)
+      groups:                     # optional (default: one group): servos of one stiffness, by joint-name prefix
+        legs: [leg]
+        upper_body: [torso, arm, gripper, head]
 
 ``type`` is one of :data:`task_recognition.tasks.TASK_TYPES`.
 """
@@ -72,11 +75,13 @@ class Regularisation:
 @dataclass(frozen=True)
 class ServoLag:
     """The servo lag the analysis accounts for (:mod:`.reverse_control.servo_lag`): the measured joints follow
-    the commanded ones through position servos whose time constant is at most ``max_time_constant_s`` (the
-    servo of the largest reflected inertia; the others scale with the square root of theirs)."""
+    the commanded ones through position servos, in groups of one stiffness each; a group's time constant (that of
+    its servo of largest reflected inertia; the others scale with the square root of theirs) is at most
+    ``max_time_constant_s``."""
 
     max_time_constant_s: float
-    profile: np.ndarray  # (nv,) s_j = √(I_j / I_max) of each driven joint's reflected inertia I_j, 0 elsewhere
+    profiles: np.ndarray  # (groups, nv) s_j = √(I_j / I_max) within each group, 0 outside it
+    groups: tuple[str, ...] = ("servos",)  # the groups' names
 
 
 @dataclass
@@ -154,30 +159,50 @@ def load_pool(path: str | Path, robot: RobotModel | None = None) -> TaskPool:
 
 
 def _servo_lag(spec: Any, robot: RobotModel, where: str) -> ServoLag | None:
-    """The ``servo_lag:`` entry (absent: None): ``{max_time_constant_s: τ_max > 0}``, with the time-constant
-    profile of the robot's servos (:func:`servo_profile`)."""
+    """The ``servo_lag:`` entry (absent: None): ``{max_time_constant_s: τ_max > 0, groups: {name: [prefix, ...]}}``
+    (``groups`` optional: one group of every driven joint), with the time-constant profiles of the groups'
+    servos (:func:`servo_profiles`)."""
     if spec is None:
         return None
-    if not isinstance(spec, dict) or set(spec) != {"max_time_constant_s"}:
-        msg = f"{where}: must be a mapping with the one key max_time_constant_s, got {spec!r}"
+    if not isinstance(spec, dict) or "max_time_constant_s" not in spec or not set(spec) <= {"max_time_constant_s", "groups"}:
+        msg = f"{where}: must be a mapping with the key max_time_constant_s (and optional groups), got {spec!r}"
         raise ConfigError(msg)
     value = spec["max_time_constant_s"]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < float(value) < float("inf"):
         msg = f"{where}: max_time_constant_s must be a number > 0 [s], got {value!r}"
         raise ConfigError(msg)
-    return ServoLag(float(value), servo_profile(robot))
+    groups = spec.get("groups", {"servos": [""]})
+    if (not isinstance(groups, dict) or not groups
+            or not all(isinstance(p, list) and p and all(isinstance(x, str) for x in p) for p in groups.values())):
+        msg = f"{where}: groups must map each group's name to a non-empty list of joint-name prefixes, got {groups!r}"
+        raise ConfigError(msg)
+    names = tuple(str(name) for name in groups)
+    return ServoLag(float(value), servo_profiles(robot, [groups[n] for n in groups], where), names)
 
 
-def servo_profile(robot: RobotModel) -> np.ndarray:
-    """s_j = √(I_j / I_max) (nv,) for each driven joint (I_j its reflected inertia, :func:`reflected_inertia`
-    with the robot's SRDF), 0 for the free flyer and the locked joints (no servo): the time constants of servos
-    of one stiffness and damping ratio, relative to the slowest one's (:mod:`.reverse_control.servo_lag`)."""
+def servo_profiles(robot: RobotModel, groups: list[list[str]], where: str = "servo_lag") -> np.ndarray:
+    """s_j = √(I_j / I_max,g) (groups, nv): for each group of driven joints (by joint-name prefix), the time
+    constants of its servos (one stiffness and damping ratio) relative to its slowest one's (I_j the reflected
+    inertia, :func:`reflected_inertia` with the robot's SRDF); 0 outside the group, on the free flyer and the
+    locked joints (no servo) (:mod:`.reverse_control.servo_lag`). Every driven joint is in exactly one group."""
+    model = robot.model
     driven = robot.controlled_mask > 0.0
     if robot.free_flyer:
         driven[:6] = False
-    inertia = reflected_inertia(robot, robot.srdf_path)
-    profile = np.where(driven, np.sqrt(np.maximum(inertia, 0.0)), 0.0)
-    return profile / max(float(np.max(profile)), 1e-300)
+    names = [""] * model.nv
+    for j in range(1, model.njoints):
+        if model.joints[j].nv == 1:
+            names[model.joints[j].idx_v] = model.names[j]
+    member = np.array([[driven[v] and any(names[v].startswith(p) for p in prefixes) for v in range(model.nv)]
+                       for prefixes in groups])
+    counts = member.sum(axis=0)
+    if np.any(counts[driven] != 1) or np.any(member.sum(axis=1) == 0):
+        bad = [names[v] for v in np.flatnonzero(driven & (counts != 1))]
+        msg = f"{where}: every driven joint must be in exactly one group, and no group empty (joints in none or several: {bad})"
+        raise ConfigError(msg)
+    root = np.sqrt(np.maximum(reflected_inertia(robot, robot.srdf_path), 0.0))
+    profiles = np.where(member, root, 0.0)
+    return profiles / np.maximum(np.max(profiles, axis=1, keepdims=True), 1e-300)
 
 
 def _regularisation(spec: Any, robot: RobotModel, where: str) -> Regularisation | None:

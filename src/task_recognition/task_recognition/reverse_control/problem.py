@@ -79,7 +79,7 @@ class SelectionProblem:
         reg = self.regularisation
         if reg is None or not reg.lag:
             return residual
-        return residual_without_lag(moments, reg.upper)
+        return residual_without_lag(moments, reg.upper, reg.lags)
 
     def space_of(self, candidates: Candidates, names: list[str]) -> RowSpace:
         """Row space of the support and the tasks ``names`` of ``candidates`` (in that order; memoised per prefix)."""

@@ -28,7 +28,7 @@ import numpy as np
 from ..configuration import Configuration
 from ..motion import Motion
 from ..pool import FIRST_SAMPLE, Regularisation, TaskPool
-from .servo_lag import lag_column
+from .servo_lag import lag_columns
 
 SAME_POSTURE_RAD = 1e-9  # a named reference this close to the first sample is the same reference
 
@@ -39,13 +39,24 @@ class RegularisationColumns:
     the servo lag's (:mod:`.servo_lag`).
 
     With a posture (``name`` not None), column 0 is F (θ ∈ [0, 1]) and columns 1.. are −J_pᵀ e_p for each
-    reference (gain λ ≥ 0); with ``lag``, the last column is −S q̈ (time constant τ ∈ [0, τ_max])."""
+    reference (gain λ ≥ 0); the last ``lags`` columns are −S_g q̈, one per servo group (time constant
+    τ_g ∈ [0, τ_max])."""
 
     name: str | None
     columns: np.ndarray  # (T, nv, m)
     upper: np.ndarray  # (m,)
     references: tuple[str, ...]  # one per posture column (columns 1..)
-    lag: bool = False
+    lag_groups: tuple[str, ...] = ()  # one servo lag column (the last ones) per servo group
+
+    @property
+    def lags(self) -> int:
+        """How many of the columns are the servo lag's (the last ones)."""
+        return len(self.lag_groups)
+
+    @property
+    def lag(self) -> bool:
+        """Whether the servo lag is among the regressors."""
+        return self.lags > 0
 
     @property
     def posture_columns(self) -> int:
@@ -73,14 +84,16 @@ def regularisation_columns(motion: Motion, pool: TaskPool) -> RegularisationColu
     # The lag is fitted on exact data only: on smoothed (noisy) data its q̈ is the second derivative of the
     # measurement noise, and the bounded column is capacity fitted to that noise (mocap 2 mm seed 1, paper motion 1:
     # {+chest} reported explained with it, the true set without it).
-    lag = pool.servo_lag is not None and not motion.smoothed
-    if lag:
-        columns.append(lag_column(motion, pool.servo_lag.profile))
-        upper.append(pool.servo_lag.max_time_constant_s)
+    groups: tuple[str, ...] = ()
+    if pool.servo_lag is not None and not motion.smoothed:
+        groups = pool.servo_lag.groups
+        lag = lag_columns(motion, pool.servo_lag.profiles)
+        columns += [lag[:, :, g] for g in range(len(groups))]
+        upper += [pool.servo_lag.max_time_constant_s] * len(groups)
     if not columns:
         return None
     return RegularisationColumns(None if reg is None else reg.name, np.stack(columns, axis=2), np.array(upper),
-                                 tuple(references), lag=lag)
+                                 tuple(references), lag_groups=groups)
 
 
 def _posture_columns(motion: Motion, pool: TaskPool, reg: Regularisation) -> tuple[list[np.ndarray], list[str]]:

@@ -76,7 +76,8 @@ def _own_fit(motion: Motion, candidate: Candidate) -> BehaviourFit:
 def _regularisation(problem: SelectionProblem, stack: StackFit) -> dict | None:
     """The regularisation entry when the posture or the servo lag explains a significant part of the motion (else
     None): the posture's (:func:`.regularisation.describe`), with a ``servo_lag`` entry (the fitted time constant
-    of the slowest servo [s] and the share it explains, :mod:`.servo_lag`) when the lag is significant."""
+    of the slowest servo [s], each servo group's, and the share the lag explains, :mod:`.servo_lag`) when the lag is
+    significant."""
     reg, coefficients = problem.regularisation, stack.coefficients
     if reg is None:
         return None
@@ -88,11 +89,13 @@ def _regularisation(problem: SelectionProblem, stack: StackFit) -> dict | None:
         contribution = _without(stack, reg.upper, [k for k in range(m) if k == 0 or k >= posture])
         if problem.noise.significant(contribution, 1):
             entry = describe(reg, coefficients, contribution / problem.motion_norm)
-    if reg.lag and coefficients[-1] > 0.0:
-        contribution = _without(stack, reg.upper, list(range(m - 1)))
-        if problem.noise.significant(contribution, 1):
+    lags = coefficients[m - reg.lags:]
+    if reg.lag and np.any(lags > 0.0):
+        contribution = _without(stack, reg.upper, list(range(m - reg.lags)))
+        if problem.noise.significant(contribution, reg.lags):
             entry = dict(entry or {})
-            entry["servo_lag"] = {"time_constant_s": float(coefficients[-1]), "share": float(contribution / problem.motion_norm)}
+            entry["servo_lag"] = {"time_constant_s": float(np.max(lags)), "share": float(contribution / problem.motion_norm),
+                                  "groups": dict(zip(reg.lag_groups, lags.astype(float).tolist()))}
     return entry
 
 

@@ -30,11 +30,12 @@ def regularised_residual(moments: np.ndarray, upper: np.ndarray | None = None) -
 def regularised_residuals(moments: np.ndarray, upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`regularised_residual` of each of a batch of moments (N, 1+m, 1+m): values (N,), minimisers (N, m).
 
-    A box-constrained least squares in m ≤ 3 unknowns, solved exactly: the optimum is the stationary point of its
-    free unknowns with the others at a bound, for one of the 3^m active sets (:func:`_active_sets`). All active
-    sets of all moments are solved at once: for active set s, the free unknowns solve their block of the normal
-    equations and the bound ones are identity rows, so one batched solve of (N, S, m, m) systems gives every
-    candidate point; the best feasible one wins (the first of equal ones, the all-zero c before any other).
+    A box-constrained least squares in a few unknowns (m ≤ 5 with the pool's: θ, two posture references, two servo
+    groups), solved exactly: the optimum is the stationary point of its free unknowns with the others at a bound,
+    for one of the 3^m active sets (:func:`_active_sets`). All active sets of all moments are solved at once: for
+    active set s, the free unknowns solve their block of the normal equations and the bound ones are identity rows,
+    so one batched solve of (N, S, m, m) systems gives every candidate point; the best feasible one wins (the first
+    of equal ones, the all-zero c before any other).
     """
     moments = np.asarray(moments, dtype=float)
     total = moments[:, 0, 0]
