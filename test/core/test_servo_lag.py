@@ -163,9 +163,9 @@ def test_a_lagged_motion_is_recognised_and_never_explained_by_the_lag(pool: Task
 
 
 def test_the_lag_is_fitted_on_exact_data_only(pool: TaskPool, run_2a):
-    """On smoothed (noisy) data q̈ is the second derivative of the measurement noise: the lag's column is not
+    """On smoothed (noisy) data q̈ is the second derivative of the measurement noise: the lag's columns are not
     among the regressors there (mocap 2 mm seed 1, paper motion 1: +chest reported explained with it), while the
-    same motion without noise has it, as the last column."""
+    same motion without noise has them, as the last columns (one per servo group)."""
     trajectory = run_2a.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
     exact = prepare_motion(trajectory, pool.robot, pool.support.frame_id)
     rng = np.random.default_rng(0)
