@@ -30,6 +30,7 @@ from .report import report
 from .robust import select_robust
 from .separation import MIN_SEPARATION, Separation
 from .switches import rest_boundaries, switch_indices
+from .transient import catch_up_mask, catch_up_s, catch_up_warning, lagged
 
 SELECTION_SAMPLES = 128  # the selection runs on at most this many evenly spaced samples of noisy data (speed)
 SELECTION_SAMPLES_EXACT = 64  # ... and of exact data, where the row-space criterion holds at every sample
@@ -45,6 +46,8 @@ class RecognitionOptions:
         skip_ms: ignore the first milliseconds of the motion (the paper skips 100 ms on the real robot).
         candidate_fits: also fit the pool tasks that were not chosen, for the Fig. 7/9 plots
             (``first_iteration_fits``; the chosen tasks' fits are always there): plots only, so off by default.
+        catch_up: on a servo-tracked motion (significant servo lag), leave each servoed joint out until it caught
+            up with its reference (:mod:`.transient`); off, the whole motion as recorded.
     """
 
     method: Method = Method.ROBUST
@@ -52,6 +55,7 @@ class RecognitionOptions:
     skip_ms: float = 0.0
     switches: bool = True  # look for stack switches (sequences of stacks) and report one segment per stack
     candidate_fits: bool = False
+    catch_up: bool = True
 
 
 def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions | None = None) -> RecognitionResult:
@@ -75,7 +79,10 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         raise TrajectoryError(msg)
     _reuse_freed_memory()
     with _blas().limit(limits=1, user_api="blas"):
-        return _recognize(trajectory, pool, options)
+        result = _recognize(trajectory, pool, options)
+        if options.catch_up and lagged(result, pool):  # servo-tracked: analysed again, each joint from when it caught up
+            return _recognize(trajectory, pool, options, catch_up=True) or result
+        return result
 
 
 @functools.cache
@@ -105,7 +112,10 @@ def _reuse_freed_memory() -> bool:
     return bool(libc.mallopt(m_mmap_threshold, MMAP_THRESHOLD_BYTES) and libc.mallopt(m_trim_threshold, TRIM_THRESHOLD_BYTES))
 
 
-def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions) -> RecognitionResult:
+def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions,
+               catch_up: bool = False) -> RecognitionResult | None:
+    """The analysis of :func:`recognize`; with ``catch_up``, of each servoed joint from when it caught up with its
+    reference (:mod:`.transient`), or None when no sample would be left out."""
     method = Method(options.method)
     motion = control_steps(prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms))
     if motion.at_rest:
@@ -116,12 +126,15 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
             return recognize_stacks(trajectory, pool, options, motion.times_s[rests] + options.skip_ms / 1000.0, [],
                                     switches=True)
     reg = regularisation_columns(motion, pool)
+    transient = catch_up_mask(motion, pool) if catch_up and reg is not None and reg.lag else None
+    if catch_up and transient is None:
+        return None
     bounds = joint_bounds(motion, pool.robot)
-    bounded = bounds.active
+    bounded = bounds.active if transient is None else bounds.active | (transient == 0.0)
     errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms, bounded)  # of the data as recorded
-    warnings: list[str] = []
+    warnings: list[str] = [] if transient is None else [catch_up_warning(transient, motion)]
     recorded, recorded_reg = motion, reg
-    motion, reg, errors, mask = _masked(motion, reg, errors, bounded, pool.robot, warnings)
+    motion, reg, errors, mask = _masked(motion, reg, errors, bounds.active, transient, pool.robot, warnings)
     step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
     coarse_motion = motion.every(step)
     data = pool.robot.model.createData()  # one pinocchio work space for both passes
@@ -137,7 +150,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     if separation is not None:
         warnings.append(separation_warning(separation))
     alternatives: list[list[str]] = []
-    if mask is not None and method is Method.ROBUST and separation is None and chosen:  # (.identifiability)
+    if bounds.active.any() and method is Method.ROBUST and separation is None and chosen:  # (.identifiability)
         sides = None if motion.smoothed else BoundSides.at_samples(recorded, bounds, step, coarse_motion.weights_s, computed,
                                                                    recorded_reg)
         chosen, coarse_candidates, alternatives = alternative_sets(coarse, pool, coarse_candidates, chosen, sides)
@@ -164,18 +177,23 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     _flag_past_the_verdict(result, went_on, warnings)
     result.warnings[:0] = warnings
     result.alternatives = alternatives
+    if transient is not None and "servo_lag" in (result.regularisation or {}):
+        result.regularisation["servo_lag"]["catch_up_s"] = catch_up_s(transient, recorded)
     return result
 
 
 def _masked(motion: Motion, reg: RegularisationColumns | None, errors: VelocityErrors | None, bounded: np.ndarray,
-            robot: RobotModel, warnings: list[str]) -> tuple[Motion, RegularisationColumns | None, VelocityErrors | None, np.ndarray | None]:
+            transient: np.ndarray | None, robot: RobotModel,
+            warnings: list[str]) -> tuple[Motion, RegularisationColumns | None, VelocityErrors | None, np.ndarray | None]:
     """The motion, regularisation and velocity errors with the coordinates at a bound removed — the bounds'
-    directions join the row space where they are active (see :mod:`.bounds`) — and the mask (None: no bound,
+    directions join the row space where they are active (see :mod:`.bounds`) — and those of the joints still
+    catching up with their reference (``transient``, :mod:`.transient`), and the mask (None: none removed,
     everything as given). The bounds' warning joins ``warnings``."""
-    if not bounded.any():
+    if not bounded.any() and transient is None:
         return motion, reg, errors, None
-    mask = 1.0 - bounded
-    warnings.append(bound_warning(bounded, robot))
+    mask = 1.0 - bounded if transient is None else (1.0 - bounded) * transient
+    if bounded.any():
+        warnings.append(bound_warning(bounded, robot))
     return (replace(motion, velocities=motion.velocities * mask), None if reg is None else reg.masked(mask),
             None if errors is None else errors.masked(mask), mask)
 

@@ -1,0 +1,81 @@
+"""The start-up transient of a servo-tracked motion: each joint left out until its servo has caught up.
+
+A stack of tasks commands its reference at full speed from the first sample (an exponential task is fastest at
+t = 0); the servoed robot starts from rest. Until a joint's servo has caught up with its reference, the measured
+q̇_j is not the commanded q̇_r,j delayed by the lag :mod:`.servo_lag` models (q̇_r ≈ q̇ + τ q̈, a first-order
+expansion that holds once the servo tracks): a critically damped servo answers a step of reference velocity v
+with a velocity error v (1 + ωt) e^(−ωt) (ω = 2/τ), whose first-order expansion misses the whole reference
+velocity at t = 0, and a joint held by dry friction (Talos' URDF: 1 N·m on the upper body) creeps at a few
+mrad/s until its servo's error overcomes it — the longer, the softer the servo and the slower the joint's
+reference. Measured on the physics family (seed 0, the tuning seed; true task sets and gazed points): with soft
+servos 50–90 % of what the true sets leave lies in the first 0.2–0.4 s, most of it on the arms. Modelling it did
+not help: a second-order term (τ²/4) q⃛ per servo group, the joint-space inertia coupling (d/dt of M q̈ / k), or
+τ_max raised to 0.25 s each remove ≤ 10 % of it; even the simulator's true time constants joint by joint, against
+the true reference, leave two thirds of the first-order error (friction and coupling).
+
+So the transient is left out, joint by joint, as a joint at a bound is (:mod:`.bounds`): joint j's coordinate
+is removed from q̇, from every Jacobian and from the regularisation's columns at the samples before its speed
+|q̇_j| first stops rising — from there on its servo tracks a reference that no longer runs away from it — and
+never past :data:`CATCH_UP_TIME_CONSTANTS` × τ_max (the pool's bound of the slowest servo's time constant; after
+3 τ a critically damped servo's velocity error is below 2 % of the step). A joint that starts at its largest
+speed (a recording that does not start from rest) loses nothing. On the true sets this removes 30–80 % of what
+they leave while masking 3–6 % of the servoed joints' samples (soft, seed 0). Joint by joint rather than a global
+skip of the start: skipping the first 0.1 s or 0.3 s of every joint gave back the same number of exact sets on
+seed 0 (as many lost as fixed; presumably because the fastest part of every task's motion goes with it, while
+joint by joint the stiff legs, which carry the hold tasks ``com`` and ``two_feet``, catch up within a few
+samples). Joint by joint, seed 0: soft 27 → 28/38 exact (4 fixed, 3
+lost), nominal 34 → 35/38 (3 fixed, 2 lost): the selection of :mod:`.separation` stays on a knife's edge there.
+
+It applies to servo-tracked motions only: when the pool declares a servo lag, the data are exact (no lag is fitted
+on smoothed data, :func:`.regularisation.regularisation_columns`) and the analysis of the whole motion found the
+lag significant (``regularisation.servo_lag`` of its result); then the motion is analysed again with the mask
+(about 1.5× the CPU of one analysis). Kinematic motions have no significant lag (τ < 10⁻⁴ s) and are analysed as
+before, bit for bit. The result says what was left out (a warning and ``regularisation.servo_lag.catch_up_s``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..motion import Motion
+from ..pool import TaskPool
+from ..results import RecognitionResult
+
+CATCH_UP_TIME_CONSTANTS = 3.0  # a joint is left out for at most this many τ_max from the start
+
+
+def lagged(result: RecognitionResult, pool: TaskPool) -> bool:
+    """Whether ``result`` (of a whole motion, not cut into segments) found the pool's servo lag significant."""
+    return pool.servo_lag is not None and not result.segments and "servo_lag" in (result.regularisation or {})
+
+
+def catch_up_mask(motion: Motion, pool: TaskPool) -> np.ndarray | None:
+    """(T, nv) with 0 where a servoed joint has not yet caught up with its reference (before its speed first
+    stops rising, within :data:`CATCH_UP_TIME_CONSTANTS` × τ_max of the start), 1 elsewhere; None if no sample of
+    any joint is left out (or the pool has no servo lag)."""
+    if pool.servo_lag is None or motion.n_samples < 2:
+        return None
+    servoed = np.flatnonzero(np.any(pool.servo_lag.profiles > 0.0, axis=0))
+    speed = np.abs(motion.velocities[:, servoed])  # (T, n)
+    horizon_s = CATCH_UP_TIME_CONSTANTS * pool.servo_lag.max_time_constant_s
+    horizon = int(np.count_nonzero(motion.times_s - motion.times_s[0] < horizon_s - 1e-9))  # samples that start before it
+    falling = speed[1:] < speed[:-1]  # (T-1, n): the speed drops after sample k
+    first = np.minimum(np.where(falling.any(axis=0), np.argmax(falling, axis=0), motion.n_samples), horizon)
+    if not first.any():
+        return None
+    mask = np.ones_like(motion.velocities)
+    mask[:, servoed] = (np.arange(motion.n_samples)[:, None] >= first[None, :]).astype(float)
+    return mask
+
+
+def catch_up_s(mask: np.ndarray, motion: Motion) -> float:
+    """How long [s] from the start the slowest joint was left out (0 if none)."""
+    rows = np.flatnonzero((mask == 0.0).any(axis=1))
+    return float(motion.times_s[rows[-1]] + motion.weights_s[rows[-1]] - motion.times_s[0]) if rows.size else 0.0
+
+
+def catch_up_warning(mask: np.ndarray, motion: Motion) -> str:
+    """One line: how many joints were left out at the start, the slowest for how long."""
+    joints = int(np.count_nonzero((mask == 0.0).any(axis=0)))
+    return (f"start-up transient (servo lag significant): {joints} joint(s) left out until their servos caught up "
+            f"with the reference, the slowest for the first {1000 * catch_up_s(mask, motion):.0f} ms")
