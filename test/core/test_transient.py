@@ -15,16 +15,16 @@ from task_recognition.motion import prepare_motion
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
 from task_recognition.reverse_control.pipeline import RecognitionOptions
-from task_recognition.reverse_control.transient import CATCH_UP_TIME_CONSTANTS, catch_up_mask
+from task_recognition.reverse_control.transient import CATCH_UP_TIME_CONSTANTS, catch_up_mask, starts_from_rest
 
 SLOWEST_S = 0.08  # time constant 2/ω of the slowest servo of the servoed motion
 SUBSTEPS = 10  # servo steps per sample
 
 
 def _servoed(trajectory, pool: TaskPool, tau_s: float):
-    """The joints of ``trajectory`` through critically damped servos q̈ = ω² (q_r − q) − 2ω q̇ (ω_j = 2 / τ_j,
-    τ_j = τ s_j, the reference held linear between samples), from rest at its first posture; the base left to
-    the support sole."""
+    """The joints of ``trajectory`` through critically damped servos q̈ = ω² (q_r − q) − 2ω q̇
+    (ω_j = 2 / τ_j, τ_j = τ s_j, the reference held linear between samples), from rest at its first posture; the
+    base left to the support sole."""
     profile = pool.servo_lag.profiles.max(axis=0)[pool.robot.model.nv - trajectory.positions.shape[1]:]
     servoed = profile > 0.0
     omega = 2.0 / np.maximum(tau_s * profile[servoed], 1e-9)
@@ -66,6 +66,14 @@ def test_each_joint_is_left_out_until_its_speed_stops_rising(pool: TaskPool, run
         first = min(int(drops[0]) if drops.size else motion.n_samples, horizon)
         assert np.all(mask[:first, j] == 0.0) and np.all(mask[first:, j] == 1.0), j
     assert np.count_nonzero(mask == 0.0) > 0
+
+
+def test_a_motion_already_moving_at_its_first_sample_loses_nothing(pool: TaskPool, run_2a):
+    """The servoed 2a from 0.2 s on: its servos track already (first speed above half the peak), no sample of
+    any joint is left out."""
+    trajectory = _servoed(run_2a.trajectory(pool.robot.actuated_joints, pool.robot.root_nq), pool, SLOWEST_S)
+    moving = prepare_motion(trajectory.slice(40, trajectory.n_samples), pool.robot, pool.support.frame_id)
+    assert not starts_from_rest(moving) and catch_up_mask(moving, pool) is None
 
 
 def test_a_servoed_motion_is_analysed_from_when_each_joint_caught_up_and_says_so(pool: TaskPool, run_2a):

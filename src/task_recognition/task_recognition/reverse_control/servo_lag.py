@@ -6,7 +6,7 @@ and rotor armature), stiffness k_j and damping ratio ζ, I_j q̈ = k_j (q_r − 
 
     q̇_r ≈ q̇ + τ_j q̈,   τ_j = d_j / k_j = 2 ζ √(I_j / k_j)
 
-(the start-up transient — the reference at full speed, the robot at rest — is this lag too). The servo gains are
+(once the servo tracks; until each joint has caught up from rest, :mod:`.transient`). The servo gains are
 unknown; servos of one stiffness and damping ratio have time constants that scale as √I_j. A robot's servos come in
 groups of one stiffness (``servo_lag: groups`` of the pool, by joint-name prefix; default one group): on Talos the
 legs, which carry the robot, and the upper body, whose servos may be softer (the physics family's ``soft`` servos

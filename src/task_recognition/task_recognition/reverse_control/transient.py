@@ -18,19 +18,23 @@ is removed from q̇, from every Jacobian and from the regularisation's columns a
 |q̇_j| first stops rising — from there on its servo tracks a reference that no longer runs away from it — and
 never past :data:`CATCH_UP_TIME_CONSTANTS` × τ_max (the pool's bound of the slowest servo's time constant; after
 3 τ a critically damped servo's velocity error is below 2 % of the step). A joint that starts at its largest
-speed (a recording that does not start from rest) loses nothing. On the true sets this removes 30–80 % of what
-they leave while masking 3–6 % of the servoed joints' samples (soft, seed 0). Joint by joint rather than a global
-skip of the start: skipping the first 0.1 s or 0.3 s of every joint gave back the same number of exact sets on
-seed 0 (as many lost as fixed; presumably because the fastest part of every task's motion goes with it, while
-joint by joint the stiff legs, which carry the hold tasks ``com`` and ``two_feet``, catch up within a few
-samples). Joint by joint, seed 0: soft 27 → 28/38 exact (4 fixed, 3
+speed loses nothing, and a motion that does not start from rest (its first sample faster than half its peak
+speed) nothing at all: its servos are already tracking (kinematic motions published at 100 Hz from a 200 Hz
+controller fit a significant lag of 1–4 ms, the forward difference's averaging, but start at their peak speed).
+On the true sets this removes 30–80 % of what they leave while masking 3–6 % of the servoed joints' samples
+(soft, seed 0). Joint by joint rather than a global skip of the start: skipping the first 0.1 s or 0.3 s of every
+joint gave back the same number of exact sets on seed 0 (as many lost as fixed; presumably because the fastest
+part of every task's motion goes with it, while joint by joint the stiff legs, which carry the hold tasks ``com``
+and ``two_feet``, catch up within a few samples). Joint by joint, seed 0: soft 27 → 28/38 exact (4 fixed, 3
 lost), nominal 34 → 35/38 (3 fixed, 2 lost): the selection of :mod:`.separation` stays on a knife's edge there.
 
 It applies to servo-tracked motions only: when the pool declares a servo lag, the data are exact (no lag is fitted
-on smoothed data, :func:`.regularisation.regularisation_columns`) and the analysis of the whole motion found the
-lag significant (``regularisation.servo_lag`` of its result); then the motion is analysed again with the mask
-(about 1.5× the CPU of one analysis). Kinematic motions have no significant lag (τ < 10⁻⁴ s) and are analysed as
-before, bit for bit. The result says what was left out (a warning and ``regularisation.servo_lag.catch_up_s``).
+on smoothed data, :func:`.regularisation.regularisation_columns`), the analysis of the whole motion found the lag
+significant (``regularisation.servo_lag`` of its result) and the motion starts from rest; then the motion is
+analysed again with the mask (1.5–2.5× the CPU of one analysis). Kinematic motions fit no significant lag
+(τ < 10⁻⁴ s) or do not start from rest (kinematic seed 1: none of 615 motions of 13 families has both), and are
+analysed as before, bit for bit. The result says what was left
+out (a warning and ``regularisation.servo_lag.catch_up_s``).
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from ..pool import TaskPool
 from ..results import RecognitionResult
 
 CATCH_UP_TIME_CONSTANTS = 3.0  # a joint is left out for at most this many τ_max from the start
+FROM_REST = 0.5  # a motion starts from rest when its first sample's speed ‖q̇‖ is below this share of its peak
 
 
 def lagged(result: RecognitionResult, pool: TaskPool) -> bool:
@@ -52,13 +57,13 @@ def lagged(result: RecognitionResult, pool: TaskPool) -> bool:
 def catch_up_mask(motion: Motion, pool: TaskPool) -> np.ndarray | None:
     """(T, nv) with 0 where a servoed joint has not yet caught up with its reference (before its speed first
     stops rising, within :data:`CATCH_UP_TIME_CONSTANTS` × τ_max of the start), 1 elsewhere; None if no sample of
-    any joint is left out (or the pool has no servo lag)."""
-    if pool.servo_lag is None or motion.n_samples < 2:
+    any joint is left out, the motion does not start from rest or the pool has no servo lag."""
+    if pool.servo_lag is None or motion.n_samples < 2 or not starts_from_rest(motion):
         return None
     servoed = np.flatnonzero(np.any(pool.servo_lag.profiles > 0.0, axis=0))
     speed = np.abs(motion.velocities[:, servoed])  # (T, n)
     horizon_s = CATCH_UP_TIME_CONSTANTS * pool.servo_lag.max_time_constant_s
-    horizon = int(np.count_nonzero(motion.times_s - motion.times_s[0] < horizon_s - 1e-9))  # samples that start before it
+    horizon = int(np.count_nonzero(motion.times_s - motion.times_s[0] < horizon_s - 1e-9))  # the samples before it
     falling = speed[1:] < speed[:-1]  # (T-1, n): the speed drops after sample k
     first = np.minimum(np.where(falling.any(axis=0), np.argmax(falling, axis=0), motion.n_samples), horizon)
     if not first.any():
@@ -66,6 +71,14 @@ def catch_up_mask(motion: Motion, pool: TaskPool) -> np.ndarray | None:
     mask = np.ones_like(motion.velocities)
     mask[:, servoed] = (np.arange(motion.n_samples)[:, None] >= first[None, :]).astype(float)
     return mask
+
+
+def starts_from_rest(motion: Motion) -> bool:
+    """Whether the robot starts from rest, accelerating into its motion: its first sample's speed is below
+    :data:`FROM_REST` × its peak speed (physics family, seed 0: at most 0.025 of it; the kinematic motions of seed
+    1 that fit a significant lag start at 0.83–1 of it)."""
+    speed = np.linalg.norm(motion.velocities, axis=1)
+    return bool(speed[0] < FROM_REST * np.max(speed))
 
 
 def catch_up_s(mask: np.ndarray, motion: Motion) -> float:
