@@ -89,6 +89,7 @@ def test_a_servoed_motion_is_analysed_from_when_each_joint_caught_up_and_says_so
     assert 0.0 < lag["catch_up_s"] <= CATCH_UP_TIME_CONSTANTS * pool.servo_lag.max_time_constant_s + 1e-9
     assert any(w.startswith("start-up transient") for w in result.warnings)
     assert result.unexplained_share < 0.5 * whole.unexplained_share
+    assert not whole.explained and not result.explained  # leaving the transient out never makes it explained
 
 
 def test_a_kinematic_motion_is_analysed_as_before(pool: TaskPool, run_2a):

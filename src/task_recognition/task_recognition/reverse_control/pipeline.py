@@ -81,7 +81,7 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
     with _blas().limit(limits=1, user_api="blas"):
         result = _recognize(trajectory, pool, options)
         if options.catch_up and lagged(result, pool):  # servo-tracked: analysed again, each joint from when it caught up
-            return _recognize(trajectory, pool, options, catch_up=True) or result
+            return _caught_up(result, _recognize(trajectory, pool, options, catch_up=True))
         return result
 
 
@@ -196,6 +196,20 @@ def _masked(motion: Motion, reg: RegularisationColumns | None, errors: VelocityE
         warnings.append(bound_warning(bounded, robot))
     return (replace(motion, velocities=motion.velocities * mask), None if reg is None else reg.masked(mask),
             None if errors is None else errors.masked(mask), mask)
+
+
+def _caught_up(whole: RecognitionResult, caught_up: RecognitionResult | None) -> RecognitionResult:
+    """The analysis with each joint from when it caught up (:mod:`.transient`), or ``whole`` if nothing was left
+    out. It never makes a motion explained that ``whole`` did not explain: what it leaves out is what the pool
+    cannot explain, as the servo lag never makes a motion explained (:mod:`.servo_lag`; physics soft seed 1 random
+    090: a six-task set with ``head`` for ``gaze`` reached the floor once the transient was left out)."""
+    if caught_up is None:
+        return whole
+    if caught_up.explained and not whole.explained:
+        caught_up.explained = False
+        caught_up.warnings.append(f"explained only with the start-up transient left out ({100 * whole.unexplained_share:.2g} % "
+                                  "of the whole motion unexplained): not reported explained")
+    return caught_up
 
 
 def _flag_past_the_verdict(result: RecognitionResult, went_on: bool, warnings: list[str]) -> None:

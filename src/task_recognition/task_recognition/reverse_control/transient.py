@@ -75,7 +75,7 @@ def catch_up_mask(motion: Motion, pool: TaskPool) -> np.ndarray | None:
 
 def starts_from_rest(motion: Motion) -> bool:
     """Whether the robot starts from rest, accelerating into its motion: its first sample's speed is below
-    :data:`FROM_REST` × its peak speed (physics family, seed 0: at most 0.025 of it; the kinematic motions of seed
+    :data:`FROM_REST` × its peak speed (physics family, seed 0: at most 0.068 of it; the kinematic motions of seed
     1 that fit a significant lag start at 0.83–1 of it)."""
     speed = np.linalg.norm(motion.velocities, axis=1)
     return bool(speed[0] < FROM_REST * np.max(speed))
