@@ -7,6 +7,7 @@ import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pinocchio as pin
 from threadpoolctl import ThreadpoolController
 
 from ..errors import TrajectoryError
@@ -21,7 +22,7 @@ from .candidates import Candidates, build_candidates
 from .discretisation import VelocityErrors, control_steps, velocity_errors
 from .gaze_point import estimate_gaze_point
 from .identifiability import BoundSides, alternative_sets
-from .kinematics import pool_kinematics
+from .kinematics import PoolKinematics, pool_kinematics
 from .noise_floor import NoiseFloor
 from .paper import select_paper
 from .problem import SelectionProblem
@@ -135,23 +136,15 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     warnings: list[str] = [] if transient is None else [catch_up_warning(transient, motion)]
     recorded, recorded_reg = motion, reg
     motion, reg, errors, mask = _masked(motion, reg, errors, bounds.active, transient, pool.robot, warnings)
-    step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
-    coarse_motion = motion.every(step)
     data = pool.robot.model.createData()  # one pinocchio work space for both passes
-    coarse_kin = computed = pool_kinematics(coarse_motion, pool, data=data)
-    if mask is not None:
-        coarse_kin = masked_kinematics(coarse_kin, mask[::step])
-    coarse = SelectionProblem(
-        coarse_motion, coarse_kin, options.epsilon, None if reg is None else reg.every(step),
-        None if errors is None else errors.every(step),  # errors of the recorded samples, integrated on the coarse ones
-    )
+    coarse, computed, step = _coarse_problem(motion, pool, options.epsilon, reg, errors, mask, data)
     chosen, coarse_candidates, separation = select(method, coarse, pool)
     went_on = coarse.went_on_below_epsilon  # read now: the search for alternatives runs forward selection too
     if separation is not None:
         warnings.append(separation_warning(separation))
     alternatives: list[list[str]] = []
     if bounds.active.any() and method is Method.ROBUST and separation is None and chosen:  # (.identifiability)
-        sides = None if motion.smoothed else BoundSides.at_samples(recorded, bounds, step, coarse_motion.weights_s, computed,
+        sides = None if motion.smoothed else BoundSides.at_samples(recorded, bounds, step, coarse.motion.weights_s, computed,
                                                                    recorded_reg)
         chosen, coarse_candidates, alternatives = alternative_sets(coarse, pool, coarse_candidates, chosen, sides)
         if alternatives:
@@ -180,6 +173,24 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     if transient is not None and "servo_lag" in (result.regularisation or {}):
         result.regularisation["servo_lag"]["catch_up_s"] = catch_up_s(transient, recorded)
     return result
+
+
+def _coarse_problem(motion: Motion, pool: TaskPool, epsilon: float | None, reg: RegularisationColumns | None,
+                    errors: VelocityErrors | None, mask: np.ndarray | None,
+                    data: pin.Data) -> tuple[SelectionProblem, PoolKinematics, int]:
+    """The selection's problem on at most :data:`SELECTION_SAMPLES` (noisy data) or :data:`SELECTION_SAMPLES_EXACT`
+    evenly spaced samples of ``motion``, the whole pool's kinematics there before ``mask`` (the second pass reuses
+    them), and the step between those samples."""
+    step = max(1, int(np.ceil(motion.n_samples / (SELECTION_SAMPLES if motion.smoothed else SELECTION_SAMPLES_EXACT))))
+    coarse_motion = motion.every(step)
+    coarse_kin = computed = pool_kinematics(coarse_motion, pool, data=data)
+    if mask is not None:
+        coarse_kin = masked_kinematics(coarse_kin, mask[::step])
+    coarse = SelectionProblem(
+        coarse_motion, coarse_kin, epsilon, None if reg is None else reg.every(step),
+        None if errors is None else errors.every(step),  # errors of the recorded samples, integrated on the coarse ones
+    )
+    return coarse, computed, step
 
 
 def _masked(motion: Motion, reg: RegularisationColumns | None, errors: VelocityErrors | None, bounded: np.ndarray,
