@@ -531,3 +531,16 @@ def test_the_error_fields_outside_a_row_space_are_computed_once_per_space_and_ar
         np.testing.assert_allclose(out, weights * (np.sum(fields**2, axis=2) - np.sum(inside**2, axis=2)), rtol=1e-12)
         out[:] = -1.0  # the caller's copy
     assert computed == spaces
+
+
+def test_a_substitution_weighs_the_rows_a_task_adds_against_the_noise_along_them(pool: TaskPool):
+    """Mocap 1 mm / 0.5°, seed 1, paper 5b: {chest, com, right_grab, two_feet}. right_screw (right_grab's rows and
+    the hand's orientation) was kept over right_grab, explained: its orientation rows explained 3.5-4 times the
+    noise of their dimensions counted with the mean σ² of all coordinates, while they lie along the right arm,
+    whose velocity noise is 1.29 times that mean. Weighed against the noise the covariance puts along those rows,
+    they are not significant, and the substitution gives right_grab."""
+    family = load_family("mocap")
+    spec = next(s for s in family.specs(0, 1) if s.name == "motion 5b" and s.params["level"] == [0.001, 0.5])
+    motion = family.build(spec, pool)
+    result = recognize(motion.trajectory, pool)
+    assert sorted(result.names) == sorted(motion.truth) == ["chest", "com", "right_grab", "two_feet"]

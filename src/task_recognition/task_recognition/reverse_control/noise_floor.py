@@ -141,6 +141,16 @@ class NoiseFloor:
         the systematic velocity errors its rows take from the residual (:meth:`errors_taken`)."""
         return reduction > NOISE_SIGNIFICANCE * dim * self.per_dof + self.floor + errors_taken
 
+    def significant_rows(self, reduction: float, without: RowSpace, with_rows: RowSpace) -> bool:
+        """Whether the rows that ``with_rows`` has beyond ``without`` explain more motion (``reduction``) than
+        :data:`NOISE_SIGNIFICANCE` times the velocity noise expected in them, read from the noise covariance along
+        those rows (:meth:`complement_noise`) rather than the mean over all coordinates of :meth:`significant`:
+        a hand task's rows lie along the arm, whose noise is above the mean (mocap 1 mm seed 1, paper 5b: the right
+        arm's σ² 1.29 times the mean; right_screw was kept over right_grab, explained, with NOISE_SIGNIFICANCE up to
+        3.5 in the test by the mean, not at 4)."""
+        rows_noise = max(0.0, self.complement_noise(without) - self.complement_noise(with_rows))
+        return reduction > NOISE_SIGNIFICANCE * rows_noise + self.floor
+
     def errors_taken(self, without: RowSpace, with_rows: RowSpace, dim: int) -> float:
         """The systematic velocity errors that the ``dim`` rows added from ``without`` to ``with_rows`` explain:
         Σ_k max(0, T_k − s_k · dim · n₁), T_k = O_k(without) − O_k(with_rows) the part of field k the new rows

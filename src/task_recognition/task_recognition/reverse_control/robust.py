@@ -181,7 +181,7 @@ def prune_once(
                 continue
             swapped = [smaller if n == name else n for n in chosen]
             candidates, space = space_with(problem, candidates, swapped, smaller)
-            if not noise.significant(space.residual_norm() - current, dim - candidates[smaller].dim):
+            if not noise.significant_rows(space.residual_norm() - current, space, current_space):
                 return candidates, swapped
             # the smaller task may need another one to explain what the bigger one covered (head = gaze + CoM):
             # keep the smaller explanation if it also reaches the noise floor with fewer task dimensions — and, on
