@@ -163,7 +163,11 @@ def test_mocap_chain_sot_sim_mocap_sim_mocap_ik_recognizer_gives_the_scenario_ta
                                and ros.node.count_subscribers("/mocap/joint_states") >= 1
                                and ros.node.count_subscribers("/joint_states") >= 1, 20.0)
         assert ready, "\n".join(p.read_text()[-500:] for p in tmp_path.glob("*.log"))
-        with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM])):
+        # 3 s standing first, not 0.5: the IK's first solves (from its start posture) can take over a second on a
+        # busy machine, and the recognizer, seeing its first joint sample already moving, rightly refuses the motion
+        # ("its start was missed"; 2 runs of 12 on a quiet machine, 25 Dec)
+        lead_in = ["-p", "lead_in_s:=3.0"]
+        with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM, *lead_in])):
             arrived = ros.spin_until(lambda: bool(ros.messages["/mocap/recognizer/detected_tasks"]), 28.0)
         logs = "\n".join(f"--- {p.name}\n" + p.read_text()[-700:] for p in tmp_path.glob("*.log"))
         assert arrived, logs
