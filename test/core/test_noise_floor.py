@@ -4,9 +4,13 @@ threshold ε, velocity bounds held for a single step, and the gazed point of a n
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from sot_sim.scenarios import load_scenarios, simulate_scenario
 from task_recognition.bench.families import MotionSpec, load_family
 from scipy.signal import savgol_filter
 
@@ -23,7 +27,7 @@ from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
 from task_recognition.reverse_control.bounds import at_bounds, joint_bounds
 from task_recognition.reverse_control.discretisation import VelocityErrors, quantisation_error, step_change, velocity_errors
-from task_recognition.reverse_control.noise_floor import EXPLAINED_TOLERANCE, NoiseFloor
+from task_recognition.reverse_control.noise_floor import EXPLAINED_TOLERANCE, NUMERICAL_FLOOR, ROUND_OFF_FLOOR, NoiseFloor
 from task_recognition.reverse_control.row_space import RowSpace
 from task_recognition.trajectory import JointTrajectory
 
@@ -544,3 +548,26 @@ def test_a_substitution_weighs_the_rows_a_task_adds_against_the_noise_along_them
     motion = family.build(spec, pool)
     result = recognize(motion.trajectory, pool)
     assert sorted(result.names) == sorted(motion.truth) == ["chest", "com", "right_grab", "two_feet"]
+
+
+@pytest.mark.parametrize(("amplitude_rad", "truth_found"), [(1e-4, True), (1e-3, False)])
+def test_a_smooth_error_below_the_numerical_floor_but_above_round_off_is_not_reported_explained(
+    pool: TaskPool, amplitude_rad: float, truth_found: bool
+):
+    """Motion 4b (exact, sot_sim) with a smooth bump of 0.1 / 1 mrad on an arm joint that no task of its stack
+    moves: 10⁻⁷–10⁻⁶ of the motion that neither the tasks nor the data's errors (δ of forward differences: 1.8·10⁻⁸
+    here) account for. The selection stops at the numerical floor (10⁻⁶) — at the true set for 0.1 mrad, with
+    ``head`` added for 1 mrad —, and neither is reported explained: the verdict's floor is the round-off of exact
+    data (ROUND_OFF_FLOOR). Both were ``explained: true`` before."""
+    scenarios = load_scenarios(Path(__file__).resolve().parents[2] / "config" / "scenarios.yaml")
+    trajectory = simulate_scenario(scenarios["4b"], pool, scenarios).trajectory(pool.robot.actuated_joints,
+                                                                                 pool.robot.root_nq)
+    assert recognize(trajectory, pool).explained
+    t = trajectory.times_s - trajectory.times_s[0]
+    positions = trajectory.positions.copy()
+    positions[:, trajectory.joint_names.index("arm_left_4_joint")] += amplitude_rad * 0.5 * (1 - np.cos(2 * np.pi * t / t[-1]))
+    result = recognize(replace(trajectory, positions=positions), pool)
+    assert (sorted(result.names) == ["com", "left_screw", "two_feet"]) == truth_found
+    assert not result.explained
+    assert ROUND_OFF_FLOOR < result.unexplained_share < NUMERICAL_FLOOR
+    assert result.warnings

@@ -23,6 +23,13 @@ from .row_space import RowSpace
 NOISE_SIGNIFICANCE = 3.0
 NOISE_FLOOR_FACTOR = 2.0  # ε = this many times the noise expected in the complement of the selected rows
 NUMERICAL_FLOOR = 1e-6  # relative to ∫‖q̇‖² dt: round-off and integration drift of "noiseless" data
+# ... and the round-off that exact data leave, relative to ∫‖q̇‖² dt: the floor of the verdict (NoiseFloor.certifies;
+# NUMERICAL_FLOOR is the selection's margin above it). Tuning seed 0, the 13 kinematic families (20 motions each,
+# paper 9): no right set leaves more than the systematic errors expected of its data (δ of forward differences,
+# quantisation), and where those are below 10⁻⁹ of the motion the right sets leave at most 3·10⁻¹¹ of it; physics
+# true sets leave 10⁻⁴–10⁻² (servo lag, start-up transient, rocking). Two decades above that round-off, two below
+# the numerical floor
+ROUND_OFF_FLOOR = 1e-8
 # A motion is explained when what the tasks leave is at most this many times the noise and errors expected in
 # their complement (ε's factor is NOISE_FLOOR_FACTOR, a margin for the selection's stopping rule: a residual
 # between the two is motion no task of the pool is significant on, not noise). Tuned on the mocap family, seeds
@@ -46,6 +53,7 @@ class NoiseFloor:
     errors: VelocityErrors | None = None  # systematic velocity errors (see .discretisation)
     smoothed: bool = False  # the motion was smoothed (its errors are estimates, counted as its noise is)
     noise_weights: np.ndarray | None = None  # (T,) integration weights of the velocity noise (Motion.noise_weights_s)
+    round_off: float = 0.0  # what round-off leaves of ∫‖P q̇‖² dt in exact data (ROUND_OFF_FLOOR): the verdict's floor
     # :meth:`outside_per_sample` of each row space asked for while it lives (a row space is never changed in place;
     # keyed by identity, weakly: a row space is not kept alive for it)
     _outside: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary, init=False, repr=False,
@@ -57,7 +65,7 @@ class NoiseFloor:
         (:func:`.discretisation.velocity_errors` of the full-rate motion, taken at ``motion``'s samples)."""
         floor = NUMERICAL_FLOOR * motion.motion_norm()
         return cls(motion.weights_s, motion.velocity_noise_cov, motion.noise_energy_per_dof(), floor, epsilon, errors,
-                   motion.smoothed, motion.noise_weights_s)
+                   motion.smoothed, motion.noise_weights_s, ROUND_OFF_FLOOR * motion.motion_norm())
 
     def outside(self, space: RowSpace) -> np.ndarray:
         """(K,) Σ_t w_t ‖P e_kt‖² for each systematic velocity-error field: its part outside ``space``'s rows."""
@@ -121,14 +129,27 @@ class NoiseFloor:
 
     def explains(self, residual: float, complement_noise: float, discretisation: float = 0.0) -> bool:
         """Whether a residual ∫‖P q̇‖² dt is the noise and the systematic errors expected in the complement of the
-        selected rows (within :data:`EXPLAINED_TOLERANCE`) and below ε (:meth:`epsilon_of_noise`): the verdict
-        ``explained`` of a result. For exact data (no noise) this is ε itself; for smoothed data it is tighter
-        than ε: a task whose share is below ε but above the noise leaves a residual above the noise
-        (mocap, seed 1: four such motions were reported explained with a task missing)."""
+        selected rows (within :data:`EXPLAINED_TOLERANCE`) and below ε (:meth:`epsilon_of_noise`): the selection's
+        stopping rule. For exact data (no noise) this is ε itself; for smoothed data it is tighter than ε: a task
+        whose share is below ε but above the noise leaves a residual above the noise (mocap, seed 1: four such
+        motions were reported explained with a task missing)."""
+        return self._within(residual, complement_noise, discretisation, self.floor)
+
+    def certifies(self, residual: float, complement_noise: float, discretisation: float = 0.0) -> bool:
+        """The verdict ``explained`` of a result: :meth:`explains`, with the round-off that exact data leave
+        (:data:`ROUND_OFF_FLOOR`) in place of the selection's margin :data:`NUMERICAL_FLOOR`. A residual between
+        the two is motion that no task of the pool is significant on but that the data's errors do not account
+        for: model error that the tasks chosen absorb. Physics nominal seed 1 random 090 (noise-free, servo-tracked)
+        was reported explained with ``head`` for ``gaze``, leaving 5.4·10⁻⁷ of its motion, and a smooth 1 mrad bump
+        on an arm joint that no task moves made sot_sim's motion 4b {com, head, left_screw, two_feet}, explained."""
+        return self._within(residual, complement_noise, discretisation, self.round_off)
+
+    def _within(self, residual: float, complement_noise: float, discretisation: float, floor: float) -> bool:
+        """``residual`` ≤ ε and ≤ :data:`EXPLAINED_TOLERANCE` × (the noise and errors expected, plus ``floor``)."""
         epsilon = self.epsilon_of_noise(complement_noise, discretisation)
         if self.user_epsilon is not None:
             return residual <= epsilon
-        expected = complement_noise + discretisation + self.floor  # ε with its margin factors at 1
+        expected = complement_noise + discretisation + floor  # ε with its margin factors at 1
         return residual <= min(epsilon, EXPLAINED_TOLERANCE * expected)
 
     def explained(self, space: RowSpace) -> bool:

@@ -10,6 +10,7 @@ from ..results import CandidateFit, DetectedTask, Method, RecognitionResult
 from ..tasks import GazeTarget, GazeTask
 from .behaviour import BehaviourFit, fit_behaviour
 from .candidates import Candidate, Candidates
+from .noise_floor import NUMERICAL_FLOOR, ROUND_OFF_FLOOR
 from .paper import paper_fits
 from .problem import SelectionProblem
 from .regularisation import describe
@@ -47,6 +48,10 @@ def report(
     ]
     discretisation = problem.noise.errors_beyond_noise(stack.outside, stack.complement_noise)
     epsilon = problem.noise.epsilon_of_noise(stack.complement_noise, discretisation)  # noise and systematic errors
+    residual = problem.floor_residual(norms[-1], stack.moments)
+    explained = problem.noise.certifies(residual, stack.complement_noise, discretisation)
+    warnings = [] if explained or not problem.noise.explains(residual, stack.complement_noise, discretisation) else [
+        round_off_warning(residual / total)]
     fits_for_plot = []
     for name in [n for n in candidates if n in chosen] if selection_candidates is None else selection_candidates:
         samples, cand = (motion, candidates[name]) if name in chosen else (selection.motion, selection_candidates[name])
@@ -62,10 +67,18 @@ def report(
         samples=motion.n_samples,
         duration_s=motion.duration_s,
         first_iteration_fits=fits_for_plot,
-        explained=problem.noise.explains(problem.floor_residual(norms[-1], stack.moments), stack.complement_noise,
-                                          discretisation),
+        explained=explained,
+        warnings=warnings,
         regularisation=_regularisation(problem, stack),
     )
+
+
+def round_off_warning(share: float) -> str:
+    """The warning of a set that reached the selection's numerical floor but leaves more than round-off
+    (:meth:`.NoiseFloor.certifies`)."""
+    return (f"{100 * share:.2g} % of the motion is left unexplained: below the numerical floor ({100 * NUMERICAL_FLOOR:g} %) "
+            f"but above the round-off of exact data ({100 * ROUND_OFF_FLOOR:g} %): model error that the tasks may absorb "
+            "(not reported explained)")
 
 
 def _own_fit(motion: Motion, candidate: Candidate) -> BehaviourFit:
