@@ -17,7 +17,7 @@ from ..robot import RobotModel
 from ..results import Method, RecognitionResult, SegmentResult, merge_segments
 from ..tasks import GazeTask
 from ..trajectory import JointTrajectory
-from .bounds import bound_warning, joint_bounds, masked_kinematics
+from .bounds import JointBounds, bound_warning, joint_bounds, masked_kinematics
 from .candidates import Candidates, build_candidates
 from .discretisation import VelocityErrors, control_steps, velocity_errors
 from .gaze_point import estimate_gaze_point
@@ -80,10 +80,16 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         raise TrajectoryError(msg)
     _reuse_freed_memory()
     with _blas().limit(limits=1, user_api="blas"):
-        result = _recognize(trajectory, pool, options)
-        if options.catch_up and lagged(result, pool):  # servo-tracked: analysed again, each joint from when it caught up
-            return _caught_up(result, _recognize(trajectory, pool, options, catch_up=True))
-        return result
+        prepared = _prepare(trajectory, pool, options)
+        if isinstance(prepared, RecognitionResult):  # at rest, or cut at its stretches at rest
+            return prepared
+        result = _recognize(trajectory, pool, options, prepared)
+        lag = options.catch_up and prepared.reg is not None and prepared.reg.lag and lagged(result, pool)
+        transient = catch_up_mask(prepared.motion, pool) if lag else None
+        if transient is None:
+            return result
+        # servo-tracked: analysed again, each joint from when it caught up, from the same preparation
+        return _caught_up(result, _recognize(trajectory, pool, options, prepared, transient))
 
 
 @functools.cache
@@ -113,24 +119,36 @@ def _reuse_freed_memory() -> bool:
     return bool(libc.mallopt(m_mmap_threshold, MMAP_THRESHOLD_BYTES) and libc.mallopt(m_trim_threshold, TRIM_THRESHOLD_BYTES))
 
 
-def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions,
-               catch_up: bool = False) -> RecognitionResult | None:
-    """The analysis of :func:`recognize`; with ``catch_up``, of each servoed joint from when it caught up with its
-    reference (:mod:`.transient`), or None when no sample would be left out."""
-    method = Method(options.method)
+@dataclass(frozen=True)
+class _Prepared:
+    """What both analyses of a motion start from (:func:`_prepare`): the motion (its control steps), the
+    regularisation's and servo lag's columns along it and its joint bounds. Read, never changed, by the analyses."""
+
+    motion: Motion
+    reg: RegularisationColumns | None
+    bounds: JointBounds
+
+
+def _prepare(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions) -> _Prepared | RecognitionResult:
+    """The preparation of :func:`_recognize`, once for both passes; or the whole result of a motion at rest or
+    with stretches at rest (each stretch that moves analysed alone)."""
     motion = control_steps(prepare_motion(trajectory, pool.robot, pool.support.frame_id, options.skip_ms))
     if motion.at_rest:
-        return at_rest_result(method, motion, options.epsilon)
+        return at_rest_result(Method(options.method), motion, options.epsilon)
     if options.switches:  # a stretch at rest is a segment of its own; each stretch that moves is analysed alone
         rests = rest_boundaries(motion)
         if rests:
             return recognize_stacks(trajectory, pool, options, motion.times_s[rests] + options.skip_ms / 1000.0, [],
                                     switches=True)
-    reg = regularisation_columns(motion, pool)
-    transient = catch_up_mask(motion, pool) if catch_up and reg is not None and reg.lag else None
-    if catch_up and transient is None:
-        return None
-    bounds = joint_bounds(motion, pool.robot)
+    return _Prepared(motion, regularisation_columns(motion, pool), joint_bounds(motion, pool.robot))
+
+
+def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionOptions, prepared: _Prepared,
+               transient: np.ndarray | None = None) -> RecognitionResult:
+    """The analysis of :func:`recognize` of the ``prepared`` motion; with ``transient`` (:func:`.transient.catch_up_mask`),
+    of each servoed joint from when it caught up with its reference (:mod:`.transient`)."""
+    method = Method(options.method)
+    motion, reg, bounds = prepared.motion, prepared.reg, prepared.bounds
     bounded = bounds.active if transient is None else bounds.active | (transient == 0.0)
     errors = velocity_errors(trajectory, motion, pool.robot, pool.support.frame_id, options.skip_ms, bounded)  # of the data as recorded
     warnings: list[str] = [] if transient is None else [catch_up_warning(transient, motion)]
@@ -209,13 +227,11 @@ def _masked(motion: Motion, reg: RegularisationColumns | None, errors: VelocityE
             None if errors is None else errors.masked(mask), mask)
 
 
-def _caught_up(whole: RecognitionResult, caught_up: RecognitionResult | None) -> RecognitionResult:
-    """The analysis with each joint from when it caught up (:mod:`.transient`), or ``whole`` if nothing was left
-    out. It never makes a motion explained that ``whole`` did not explain: what it leaves out is what the pool
-    cannot explain, as the servo lag never makes a motion explained (:mod:`.servo_lag`; physics soft seed 1 random
-    090: a six-task set with ``head`` for ``gaze`` reached the floor once the transient was left out)."""
-    if caught_up is None:
-        return whole
+def _caught_up(whole: RecognitionResult, caught_up: RecognitionResult) -> RecognitionResult:
+    """The analysis with each joint from when it caught up (:mod:`.transient`). It never makes a motion explained
+    that ``whole`` did not explain: what it leaves out is what the pool cannot explain, as the servo lag never makes
+    a motion explained (:mod:`.servo_lag`; physics soft seed 1 random 090: a six-task set with ``head`` for ``gaze``
+    reached the floor once the transient was left out)."""
     if caught_up.explained and not whole.explained:
         caught_up.explained = False
         caught_up.warnings.append(f"explained only with the start-up transient left out ({100 * whole.unexplained_share:.2g} % "
