@@ -1,6 +1,6 @@
 """The start-up transient (reverse_control/transient.py): on a servo-tracked motion from rest each servoed joint is
 left out until its speed stops rising (never past 3 τ_max), the result says so and leaves less unexplained; on a
-kinematic motion nothing changes."""
+kinematic motion nothing changes, also on one commanded to start from rest that fits a significant lag."""
 
 from __future__ import annotations
 
@@ -11,11 +11,13 @@ import numpy as np
 import pytest
 
 from sot_sim.scenarios import load_scenarios, simulate_scenario
+from task_recognition.bench.live_stream import min_jerk
 from task_recognition.motion import prepare_motion
 from task_recognition.pool import TaskPool
 from task_recognition.reverse_control import recognize
 from task_recognition.reverse_control.pipeline import RecognitionOptions
-from task_recognition.reverse_control.transient import CATCH_UP_TIME_CONSTANTS, catch_up_mask, starts_from_rest
+from task_recognition.reverse_control.transient import CATCH_UP_TIME_CONSTANTS, catch_up_mask, lagged, starts_from_rest
+from task_recognition.trajectory import JointTrajectory
 
 SLOWEST_S = 0.08  # time constant 2/ω of the slowest servo of the servoed motion
 SUBSTEPS = 10  # servo steps per sample
@@ -97,4 +99,23 @@ def test_a_kinematic_motion_is_analysed_as_before(pool: TaskPool, run_2a):
     trajectory = run_2a.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
     result = recognize(trajectory, pool)
     assert result.to_dict() == recognize(trajectory, pool, RecognitionOptions(catch_up=False)).to_dict()
+    assert not any(w.startswith("start-up transient") for w in result.warnings)
+
+
+def test_a_kinematic_motion_commanded_to_accelerate_from_rest_is_not_taken_for_servos_catching_up(pool: TaskPool, run_2a):
+    """2a's min-jerk return to its first posture, as ``bench latency``'s stream plays it (kinematic, 1.5 s at
+    200 Hz): it starts from rest and the whole-motion analysis fits a significant lag (the pool cannot explain the
+    return), but every joint accelerates until the middle of the motion, past 3 τ_max, not as a servo catching up
+    with a reference at full speed: no joint is left out and the result is the whole-motion analysis's, with no
+    start-up warning (before the gate: analysed again with every joint cut at 3 τ_max, another set)."""
+    start = run_2a.trajectory(pool.robot.actuated_joints, pool.robot.root_nq)
+    first, last = start.positions[0], start.positions[-1]
+    positions = np.vstack([last[None], min_jerk(last, first, 300)])
+    trajectory = JointTrajectory(np.arange(positions.shape[0]) / 200.0, list(start.joint_names), positions)
+    motion = prepare_motion(trajectory, pool.robot, pool.support.frame_id)
+    whole = recognize(trajectory, pool, RecognitionOptions(catch_up=False))
+    assert starts_from_rest(motion) and lagged(whole, pool)  # what sent it through the second analysis
+    assert catch_up_mask(motion, pool) is None
+    result = recognize(trajectory, pool)
+    assert result.to_dict() == whole.to_dict()
     assert not any(w.startswith("start-up transient") for w in result.warnings)

@@ -30,11 +30,25 @@ lost), nominal 34 → 35/38 (3 fixed, 2 lost): the selection of :mod:`.separatio
 
 It applies to servo-tracked motions only: when the pool declares a servo lag, the data are exact (no lag is fitted
 on smoothed data, :func:`.regularisation.regularisation_columns`), the analysis of the whole motion found the lag
-significant (``regularisation.servo_lag`` of its result) and the motion starts from rest; then the motion is
-analysed again with the mask (1.5–2.5× the CPU of one analysis). Kinematic motions fit no significant lag
-(τ < 10⁻⁴ s) or do not start from rest (kinematic seed 1: none of 615 motions of 13 families has both), and are
-analysed as before, bit for bit. The result says what was left
+significant (``regularisation.servo_lag`` of its result), the motion starts from rest and it starts with servos
+catching up (:func:`catches_up`); then the motion is analysed again with the mask (1.5–2.5× the CPU of one
+analysis). Kinematic motions fit no significant lag (τ < 10⁻⁴ s) or do not start from rest (kinematic seed 1: none
+of 615 motions of 13 families has both), and are analysed as before, bit for bit. The result says what was left
 out (a warning and ``regularisation.servo_lag.catch_up_s``).
+
+A significant lag and a start from rest do not make a servo transient. A motion *commanded* to start smoothly
+from rest — the min-jerk returns to the rest posture of ``bench latency``'s stream (kinematic sot_sim, not stacks
+of tasks: the pool cannot explain them and the bounded lag columns absorb part of what is left, up to τ_max) —
+accelerates every joint until the middle of the motion (0.57–0.72 s there). Its reference's velocity rises from 0,
+so a servo tracking it has a velocity error τ q̈ from the first sample: the first-order expansion holds throughout,
+there is no transient to leave out. And the mask degenerates there: every joint is still accelerating at the
+horizon, so every joint is cut at 3 τ_max — the global skip of the start that was tried and not kept (above). A
+servo that starts from rest behind a reference already at full speed catches up within a few τ (below 2 % of the
+velocity error after 3 τ), and its joint's speed stops rising there: so the motion starts with servos catching
+up when most of its servoed joints that move stop accelerating before :data:`CATCH_UP_TIME_CONSTANTS` × τ_max
+(:data:`CAUGHT_UP_SHARE`). Measured (nothing tuned: the share is a majority, the horizon the mask's own): physics
+seed 0, nominal and soft (76 motions), 0.77–1 of the moving servoed joints stop rising within 0.3 s; the 10 live
+returns, none of 30 (8 of them took the second analysis before: 6 fit a significant lag, 2 in their first segment).
 """
 
 from __future__ import annotations
@@ -47,6 +61,8 @@ from ..results import RecognitionResult
 
 CATCH_UP_TIME_CONSTANTS = 3.0  # a joint is left out for at most this many τ_max from the start
 FROM_REST = 0.5  # a motion starts from rest when its first sample's speed ‖q̇‖ is below this share of its peak
+CAUGHT_UP_SHARE = 0.5  # ... and with servos catching up when more of its moving servoed joints than this share stop
+# accelerating within the horizon (a majority: physics seed 0 ≥ 0.77, the live stream's min-jerk returns 0)
 
 
 def lagged(result: RecognitionResult, pool: TaskPool) -> bool:
@@ -57,20 +73,39 @@ def lagged(result: RecognitionResult, pool: TaskPool) -> bool:
 def catch_up_mask(motion: Motion, pool: TaskPool) -> np.ndarray | None:
     """(T, nv) with 0 where a servoed joint has not yet caught up with its reference (before its speed first
     stops rising, within :data:`CATCH_UP_TIME_CONSTANTS` × τ_max of the start), 1 elsewhere; None if no sample of
-    any joint is left out, the motion does not start from rest or the pool has no servo lag."""
+    any joint is left out, the motion does not start from rest, does not start with servos catching up
+    (:func:`catches_up`) or the pool has no servo lag."""
     if pool.servo_lag is None or motion.n_samples < 2 or not starts_from_rest(motion):
         return None
-    servoed = np.flatnonzero(np.any(pool.servo_lag.profiles > 0.0, axis=0))
-    speed = np.abs(motion.velocities[:, servoed])  # (T, n)
-    horizon_s = CATCH_UP_TIME_CONSTANTS * pool.servo_lag.max_time_constant_s
-    horizon = int(np.count_nonzero(motion.times_s - motion.times_s[0] < horizon_s - 1e-9))  # the samples before it
-    falling = speed[1:] < speed[:-1]  # (T-1, n): the speed drops after sample k
-    first = np.minimum(np.where(falling.any(axis=0), np.argmax(falling, axis=0), motion.n_samples), horizon)
+    servoed, first, horizon = _speed_rise(motion, pool)
+    if not catches_up(first, horizon, motion.velocities[:, servoed]):
+        return None
+    first = np.minimum(first, horizon)
     if not first.any():
         return None
     mask = np.ones_like(motion.velocities)
     mask[:, servoed] = (np.arange(motion.n_samples)[:, None] >= first[None, :]).astype(float)
     return mask
+
+
+def _speed_rise(motion: Motion, pool: TaskPool) -> tuple[np.ndarray, np.ndarray, int]:
+    """The servoed joints' coordinates (n,), the sample after which each one's speed |q̇_j| first drops
+    (n,; ``motion.n_samples`` if it never does), and the samples before :data:`CATCH_UP_TIME_CONSTANTS` × τ_max."""
+    servoed = np.flatnonzero(np.any(pool.servo_lag.profiles > 0.0, axis=0))
+    speed = np.abs(motion.velocities[:, servoed])  # (T, n)
+    horizon_s = CATCH_UP_TIME_CONSTANTS * pool.servo_lag.max_time_constant_s
+    horizon = int(np.count_nonzero(motion.times_s - motion.times_s[0] < horizon_s - 1e-9))  # the samples before it
+    falling = speed[1:] < speed[:-1]  # (T-1, n): the speed drops after sample k
+    return servoed, np.where(falling.any(axis=0), np.argmax(falling, axis=0), motion.n_samples), horizon
+
+
+def catches_up(first: np.ndarray, horizon: int, velocities: np.ndarray) -> bool:
+    """Whether a motion from rest starts with servos catching up with a reference already at full speed: more
+    than :data:`CAUGHT_UP_SHARE` of the servoed joints that move (``velocities`` (T, n)) stop accelerating
+    (``first`` (n,), the sample after which each one's speed first drops) before the ``horizon``'s sample; not a
+    motion commanded to accelerate from rest (see the module docstring)."""
+    moving = np.any(velocities != 0.0, axis=0)
+    return bool(np.count_nonzero(moving & (first < horizon)) > CAUGHT_UP_SHARE * np.count_nonzero(moving))
 
 
 def starts_from_rest(motion: Motion) -> bool:
