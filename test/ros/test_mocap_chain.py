@@ -23,25 +23,30 @@ MOCAP_IK = "task_recognition.nodes.mocap_ik"
 MOCAP_SIM = "sot_sim.nodes.mocap_sim_node"
 SOT_SIM = "sot_sim.nodes.sot_sim_node"
 
-def test_mocap_sim_to_mocap_ik_joint_states_match_ground_truth(tmp_path: Path, ros_env: dict) -> None:
+def test_mocap_sim_to_mocap_ik_joint_states_match_ground_truth_also_for_a_subscriber_that_joins_after(
+        tmp_path: Path, ros_env: dict) -> None:
     """Every mocap frame of a scenario, at the default noise and through the shipped calibration, comes back from
-    mocap_ik as a joint_states sample (and a base pose in `world`) whose joints are within 1° RMS of the motion."""
+    mocap_ik as a joint_states sample (and a base pose in `world`) whose joints are within 1° RMS of the motion —
+    to a joint_states subscriber that joins only after the IK solved the frames (a consumer that starts, or is
+    matched by discovery, late): the IK held them while joint_states had no subscriber and sends them, in order,
+    once it has one (without that, the first frames were lost and a recognizer refused the motion, 25 Dec)."""
     ik = start_node(MOCAP_IK, ros_env, tmp_path / "mocap_ik.log")
     with listener(ros_env) as ros, nodes(ik):
-        ros.subscribe(JointState, "/joint_states", STREAM_QOS)
         ros.subscribe(PoseStamped, "/base_pose", STREAM_QOS)
         assert ros.spin_until(lambda: ros.node.count_publishers("/joint_states") > 0, 25.0), ik.tail()
         sim = start_node(MOCAP_SIM, ros_env, tmp_path / "mocap_sim.log", ros_args=[
             "-p", f"scenario:={SCENARIO}", "-p", f"duration_s:={DURATION_S}", "-p", f"rate_hz:={RATE_HZ}",
             "-p", "seed:=5", "-p", "linger_s:=0.5", "-p", "subscriber_timeout_s:=15.0", "-p", "lead_in_s:=0.0"])
         with nodes(sim):
-            ros.spin_until(lambda: len(ros.messages["/joint_states"]) >= FRAMES, 25.0)
-            ros.spin_for(0.3)
             code = ros.spin_until_exit(sim, 40.0)
         assert code == 0, sim.tail()
+        ros.subscribe(JointState, "/joint_states", STREAM_QOS)  # only now: every frame was sent before
+        ros.spin_until(lambda: len(ros.messages["/joint_states"]) >= FRAMES, 25.0)
+        ros.spin_for(0.3)
         samples = ros.messages["/joint_states"]
-        assert len(samples) == FRAMES, f"{len(samples)} of {FRAMES} frames solved; mocap_ik log:\n{ik.tail(12)}"
+        assert len(samples) == FRAMES, f"{len(samples)} of {FRAMES} frames came back; mocap_ik log:\n{ik.tail(12)}"
     assert len(ros.messages["/base_pose"]) == FRAMES
+    assert "held item(s) sent, oldest first" in (tmp_path / "mocap_ik.log").read_text()
     assert {m.header.frame_id for m in ros.messages["/base_pose"]} == {"world"}
     stamps = np.array(ros.stamps_ns("/joint_states"))
     np.testing.assert_allclose(np.diff(stamps), 1e9 / RATE_HZ, atol=2.0)  # stamps of the mocap frames, 5 ms apart

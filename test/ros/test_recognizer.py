@@ -146,8 +146,13 @@ def test_analyze_service_reports_the_last_motion_and_refuses_when_there_is_none(
 def test_mocap_chain_sot_sim_mocap_sim_mocap_ik_recognizer_gives_the_scenario_task_set(
         ros_env: dict, tmp_path: Path) -> None:
     """sot_sim → mocap_sim (following joint_states) → mocap_ik → recognizer, all in their own processes
-    (the IK and its recognizer in namespace /mocap): the recognizer on the IK's joint angles finds the task set
-    of the simulated motion (2a)."""
+    (the IK and its recognizer in namespace /mocap), all started at once as a launch file does: the recognizer on
+    the IK's joint angles finds the task set of the simulated motion (2a), which stands only 0.5 s first. sot_sim
+    waits for mocap_sim only; the relays (mocap_sim, mocap_ik) hold what they make until their output is matched,
+    so nothing is lost to discovery. Before (25 Dec, load ~10): the relays' first frames went out before their
+    output had matched the next node (the IK's joint_states matched the recognizer up to 1.4 s after the
+    recognizer showed on the graph), and the recognizer, seeing a robot already moving, rightly refused the
+    motion, or saw nothing: 3 failures in 3 runs of this test; 7 passes in 7 since (4 with a CPU hog)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     chain = [
@@ -156,19 +161,11 @@ def test_mocap_chain_sot_sim_mocap_sim_mocap_ik_recognizer_gives_the_scenario_ta
                    ros_args=["-r", "__ns:=/mocap", "-r", "mocap/bodies:=/mocap/bodies"]),
         start_node("sot_sim.nodes.mocap_sim_node", ros_env, tmp_path / "mocap_sim.log",
                    ros_args=["-p", "source:=joint_states"]),
+        start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM]),
     ]
     with listener(ros_env) as ros, nodes(*chain):
         ros.subscribe(DiagnosticArray, "/mocap/recognizer/detected_tasks", _qos())
-        ready = ros.spin_until(lambda: ros.node.count_subscribers("/mocap/bodies") >= 1
-                               and ros.node.count_subscribers("/mocap/joint_states") >= 1
-                               and ros.node.count_subscribers("/joint_states") >= 1, 20.0)
-        assert ready, "\n".join(p.read_text()[-500:] for p in tmp_path.glob("*.log"))
-        # 3 s standing first, not 0.5: the IK's first solves (from its start posture) can take over a second on a
-        # busy machine, and the recognizer, seeing its first joint sample already moving, rightly refuses the motion
-        # ("its start was missed"; 2 runs of 12 on a quiet machine, 25 Dec)
-        lead_in = ["-p", "lead_in_s:=3.0"]
-        with nodes(start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM, *lead_in])):
-            arrived = ros.spin_until(lambda: bool(ros.messages["/mocap/recognizer/detected_tasks"]), 28.0)
+        arrived = ros.spin_until(lambda: bool(ros.messages["/mocap/recognizer/detected_tasks"]), 45.0)
         logs = "\n".join(f"--- {p.name}\n" + p.read_text()[-700:] for p in tmp_path.glob("*.log"))
         assert arrived, logs
         names = sorted(s.name for s in ros.messages["/mocap/recognizer/detected_tasks"][-1].status)

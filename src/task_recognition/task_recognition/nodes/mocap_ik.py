@@ -5,7 +5,10 @@ poses for occluded bodies), applies the calibration of eq. (12) (``calibration``
 ``task-recognition calibrate``), solves eq. (10)–(11) per frame warm-started from the previous one
 (:class:`task_recognition.mocap_tracking.MocapTracker`, as ``solve_recording`` does offline) and publishes ``joint_states`` (actuated joints, position and
 velocity by finite difference, stamped like the mocap frame) and ``base_pose`` (``PoseStamped`` in ``world``).
-A frame that cannot be solved is logged (throttled) and not published.
+A frame that cannot be solved is logged (throttled) and not published. Frames solved before ``joint_states`` has
+matched a subscriber (discovery can match it a second after the subscriber shows on the graph) are held, up to
+``hold_frames``, and sent in order once it has (:class:`~task_recognition.nodes.runner.HeldPublisher`); frames
+dropped meanwhile are logged.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from ..robot import load_robot
 from .conversions import joint_state_msg, pose_array_poses, pose_stamped_msg
 from .parameters import ParamSpec, declare_parameters, help_text
 from .qos import STREAM_QOS
-from .runner import run_node
+from .runner import HeldPublisher, run_node
 
 NODE_NAME = "mocap_ik"
 SUMMARY = ("Motion-capture IK (Hak et al. 2012, eq. 10-12): mocap/bodies (PoseArray) -> joint_states + base_pose, "
@@ -53,6 +56,9 @@ SPECS = [
     ParamSpec("solver", str, "lm: bounded Levenberg-Marquardt; scipy_trf: scipy.optimize.least_squares",
               choices=("lm", "scipy_trf"), read_only=True),
     ParamSpec("failure_log_period_s", float, "throttle of the 'frame not solved' warning [s]", low=0.0, high=3600.0),
+    ParamSpec("hold_frames", int, "solved frames kept while joint_states has no matched subscriber, sent in order once "
+              "it has one (the start of the stream is not lost to discovery); 0: none", low=0, high=1_000_000,
+              read_only=True),
 ]
 OPTION_KEYS = ("position_weight", "orientation_weight", "max_iterations", "tolerance", "min_bodies",
                "max_position_residual_m", "solver")
@@ -84,6 +90,8 @@ class MocapIKNode(Node):
         self.failed = 0
         self.joint_pub = self.create_publisher(JointState, "joint_states", STREAM_QOS)
         self.base_pub = self.create_publisher(PoseStamped, "base_pose", STREAM_QOS)
+        self.output = HeldPublisher(self, [self.joint_pub, self.base_pub], p["hold_frames"])
+        self.create_timer(0.05, self.output.release)
         self.create_subscription(PoseArray, "mocap/bodies", self._on_frame, STREAM_QOS)
         self.get_logger().info(f"tracking {len(bodies)} bodies; solver {options.solver}")
 
@@ -106,10 +114,9 @@ class MocapIKNode(Node):
         self.t_prev = t_s
         self.solved += 1
         root_nv = self.robot.nv - len(self.robot.actuated_joints)
-        self.joint_pub.publish(joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
-                                               velocity[root_nv:]))
-        if self.robot.free_flyer:
-            self.base_pub.publish(pose_stamped_msg(msg.header.stamp, frame.q[:7]))
+        joints = joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
+                                 velocity[root_nv:])
+        self.output.publish(joints, pose_stamped_msg(msg.header.stamp, frame.q[:7]) if self.robot.free_flyer else None)
 
 
 def main(argv: list[str] | None = None) -> int:
