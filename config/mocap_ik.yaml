@@ -15,4 +15,5 @@
     max_position_residual_m: 0.05   # [m] a body farther than this after the fit fails the frame
     solver: lm                      # lm: bounded Levenberg-Marquardt (default, faster); scipy_trf: scipy least_squares
     failure_log_period_s: 1.0       # throttle of the "frame not solved" warning
-    hold_frames: 1000               # solved frames kept while joint_states has no matched subscriber, sent in order once it has (0: none)
+    history_depth: 1000             # joint_states + base_pose are transient_local: the newest frames a late transient_local subscriber gets
+    input_durability: volatile      # of mocap/bodies: transient_local behind mocap_sim following a robot (mocap chain: demo, tests)

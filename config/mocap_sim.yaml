@@ -19,4 +19,4 @@
     subscriber_timeout_s: 0.0       # [s] give up waiting for subscribers after this long (0: wait forever)
     start_delay_s: 0.5              # [s] pause between the subscribers matching and the first frame
     linger_s: 1.0                   # [s] stay up this long after the motion (source scenario)
-    hold_frames: 1000               # source joint_states: frames kept while mocap/bodies has no matched subscriber, sent in order once it has (0: none)
+    history_depth: 1000             # source joint_states: mocap/bodies is transient_local, the newest frames a late subscriber gets

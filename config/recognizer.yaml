@@ -15,6 +15,7 @@
     merge_tolerance_s: 0.0005      # [s] JointState parts this close in stamp are one sample (split publishers)
     merge_wait_s: 0.3              # [s] a sample lacking a part waits this long (stamps) for it (lagging publisher, DDS resend)
     queue_depth: 5000              # joint_states messages kept by the middleware while busy (5 s at 1 kHz)
+    input_durability: volatile     # of joint_states + base_pose: volatile for a robot; transient_local behind mocap_ik (the mocap chain)
     max_buffer_samples: 20000      # 100 s at 200 Hz
     min_motion_samples: 20         # shorter motions are refused (one line + /diagnostics WARN)
     max_analysis_rate_hz: 0.0      # [Hz] faster motions analysed on every k-th sample (0: all; see --help)

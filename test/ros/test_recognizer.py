@@ -148,17 +148,19 @@ def test_mocap_chain_sot_sim_mocap_sim_mocap_ik_recognizer_gives_the_scenario_ta
     """sot_sim → mocap_sim (following joint_states) → mocap_ik → recognizer, all in their own processes
     (the IK and its recognizer in namespace /mocap), all started at once as a launch file does: the recognizer on
     the IK's joint angles finds the task set of the simulated motion (2a), which stands only 0.5 s first. sot_sim
-    waits for mocap_sim only; the relays (mocap_sim, mocap_ik) hold what they make until their output is matched,
-    so nothing is lost to discovery. Before (25 Dec, load ~10): the relays' first frames went out before their
+    waits for mocap_sim only; the relays (mocap_sim, mocap_ik) publish transient_local and their subscribers (mocap_ik,
+    the recognizer) request it, as the demo sets them, so DDS delivers what was sent before a late match. Before (25 Dec, load ~10): the relays' first frames went out before their
     output had matched the next node (the IK's joint_states matched the recognizer up to 1.4 s after the
     recognizer showed on the graph), and the recognizer, seeing a robot already moving, rightly refused the
     motion, or saw nothing: 3 failures in 3 runs of this test; 7 passes in 7 since (4 with a CPU hog)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
+    from task_recognition.demo import RELAYED
+
     chain = [
-        start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log", ros_args=["-r", "__ns:=/mocap"]),
+        start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log", ros_args=["-r", "__ns:=/mocap", *RELAYED]),
         start_node("task_recognition.nodes.mocap_ik", ros_env, tmp_path / "mocap_ik.log",
-                   ros_args=["-r", "__ns:=/mocap", "-r", "mocap/bodies:=/mocap/bodies"]),
+                   ros_args=["-r", "__ns:=/mocap", "-r", "mocap/bodies:=/mocap/bodies", *RELAYED]),
         start_node("sot_sim.nodes.mocap_sim_node", ros_env, tmp_path / "mocap_sim.log",
                    ros_args=["-p", "source:=joint_states"]),
         start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", *FAST_SIM]),
@@ -170,6 +172,29 @@ def test_mocap_chain_sot_sim_mocap_sim_mocap_ik_recognizer_gives_the_scenario_ta
         assert arrived, logs
         names = sorted(s.name for s in ros.messages["/mocap/recognizer/detected_tasks"][-1].status)
         assert names == ["com", "right_grab", "two_feet"], logs
+
+
+def test_a_transient_local_recognizer_says_in_one_line_that_a_volatile_robot_publisher_is_incompatible(
+        ros_env: dict, tmp_path: Path) -> None:
+    """A recognizer set up for a relay (input_durability transient_local) next to a volatile joint_states publisher
+    (a real robot's): DDS pairs them never, and the recognizer's log says so in one warning line naming the
+    topic, the policy and the parameter to change, rather than sitting silent."""
+    from sensor_msgs.msg import JointState
+
+    from task_recognition.nodes.qos import STREAM_QOS
+
+    log = tmp_path / "recognizer.log"
+    recognizer = start_node(RECOGNIZER, ros_env, log, ros_args=["-p", "input_durability:=transient_local",
+                                                                "-p", "use_base_pose:=false"])
+    with listener(ros_env) as ros, nodes(recognizer):
+        publisher = ros.node.create_publisher(JointState, "/joint_states", STREAM_QOS)
+        warned = ros.spin_until(lambda: "incompatible" in log.read_text(), 20.0)
+        ros.spin_for(0.5)
+        assert warned, log.read_text()
+        assert publisher.get_subscription_count() == 0
+    lines = [line for line in log.read_text().splitlines() if "incompatible" in line.lower()]
+    assert len(lines) == 1, lines
+    assert "/joint_states" in lines[0] and "DURABILITY" in lines[0] and "input_durability:=volatile" in lines[0]
 
 
 def test_a_robot_standing_still_is_reported_at_rest_on_every_output(ros_env: dict, tmp_path: Path, repo_root: Path) -> None:

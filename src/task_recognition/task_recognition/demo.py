@@ -27,6 +27,10 @@ from pathlib import Path
 from .processes import NodeProcess as Process
 from .processes import node_command, ros_environment
 
+# the mocap chain's relays (mocap_sim, mocap_ik) publish transient_local: their subscribers ask for it, so they get
+# what was sent before discovery matched them (nodes/qos.py)
+RELAYED = ("-p", "input_durability:=transient_local")
+
 
 def wait_for_graph(subscribers: dict[str, int], timeout_s: float, processes: list[Process]) -> list[str]:
     """Wait until every topic has its number of subscriptions on the graph; the topics still lacking them."""
@@ -66,10 +70,10 @@ def _processes(args: argparse.Namespace, logs: Path, recognizers: list[str]) -> 
     background = [Process("recognizer", node_command("task_recognition.nodes.recognizer"), logs / "recognizer.log")]
     if mocap:
         background += [
-            Process("mocap recognizer", node_command("task_recognition.nodes.recognizer", "-r", "__ns:=/mocap"),
-                    logs / "mocap_recognizer.log"),
+            Process("mocap recognizer", node_command("task_recognition.nodes.recognizer", "-r", "__ns:=/mocap",
+                                                     *RELAYED), logs / "mocap_recognizer.log"),
             Process("mocap_ik", node_command("task_recognition.nodes.mocap_ik", "-r", "__ns:=/mocap",
-                                             "-r", "mocap/bodies:=/mocap/bodies"), logs / "mocap_ik.log"),
+                                             "-r", "mocap/bodies:=/mocap/bodies", *RELAYED), logs / "mocap_ik.log"),
             Process("mocap_sim", node_command("sot_sim.nodes.mocap_sim_node", "-p", "source:=joint_states"),
                     logs / "mocap_sim.log"),
         ]

@@ -6,8 +6,9 @@ placements of the tracked bodies as the mocap reports them (``^{W_C}R̂_{M_i}``,
 bodies. The robot first stands still for ``lead_in_s``; frame k is stamped ``t_start + times_s[k]`` exactly.
 ``source: joint_states`` follows a live robot instead: one frame per ``joint_states`` message, configured with
 the ``base_pose`` of the same stamp (waited for when it lags; without one, the left sole is kept at its
-reference placement), stamped like the message; frames made before ``mocap/bodies`` has matched a subscriber are
-held (up to ``hold_frames``) and sent in order once it has.
+reference placement), stamped like the message; ``mocap/bodies`` is then transient_local (``history_depth`` frames,
+:func:`~task_recognition.nodes.qos.relay_qos`): a relay cannot wait for its subscriber, and a subscriber that
+requests transient_local (``mocap_ik`` in the mocap chain) still gets the frames made before discovery matched it.
 
 End to end (``sot_sim → mocap_sim → mocap_ik → recognizer``), the robot's own topics are remapped out of the way so
 that ``joint_states`` carries the IK output the recognizer listens to::
@@ -35,8 +36,8 @@ from task_recognition.errors import TaskRecognitionError
 from task_recognition.messages import pose_to_xyzquat, stamp_to_ns
 from task_recognition.nodes.conversions import pose_array_msg
 from task_recognition.nodes.parameters import ParamSpec, help_text
-from task_recognition.nodes.qos import STREAM_QOS, stream_qos
-from task_recognition.nodes.runner import HeldPublisher, SubscriberGate, run_node
+from task_recognition.nodes.qos import STREAM_QOS, relay_qos, stream_qos
+from task_recognition.nodes.runner import SubscriberGate, run_node
 from task_recognition.trajectory import JointTrajectory, to_configurations
 
 from sot_sim.mocap import MocapSimulator
@@ -80,8 +81,9 @@ PARAMETERS = (
               high=60.0, read_only=True),
     ParamSpec("linger_s", float, "stay up this long after the motion [s] (source: scenario)", low=0.0, high=3600.0,
               read_only=True),
-    ParamSpec("hold_frames", int, "source joint_states: frames kept while mocap/bodies has no matched subscriber, sent "
-              "in order once it has one (0: none)", low=0, high=1_000_000, read_only=True),
+    ParamSpec("history_depth", int, "source joint_states: mocap/bodies is transient_local, DDS keeps this many newest "
+              "frames for a subscription that requests transient_local and matches late", low=1, high=1_000_000,
+              read_only=True),
 )
 
 
@@ -112,14 +114,13 @@ class MocapSimNode(PlaybackNode):
         summary = (f"{len(bodies)} bodies, noise σ_p={noise.position_std_m * 1e3:g} mm "
                    f"σ_o={noise.orientation_std_deg:g}° occlusion={noise.occlusion_probability:g}")
         if p["source"] == "joint_states":
-            self.pub = self.create_publisher(PoseArray, "mocap/bodies", STREAM_QOS)
+            self.pub = self.create_publisher(PoseArray, "mocap/bodies", relay_qos(p["history_depth"]))
             self.pairs = StampPairs()
             self.t0_ns: int | None = None
             self.support_frame = self.robot.frame_id(SUPPORT_FRAME)
             self.create_subscription(PoseStamped, "base_pose", self._on_base, STREAM_QOS)
             self.create_subscription(JointState, "joint_states", self._on_joint_state, STREAM_QOS)
-            self.output = HeldPublisher(self, [self.pub], p["hold_frames"])
-            self.create_timer(0.05, self._on_timer)
+            self.create_timer(0.05, lambda: self._publish_pairs(self.pairs.poll(time.monotonic())))
             self.get_logger().info(summary + "; following joint_states")
             return
         run = simulate_scenario(scenarios[p["scenario"]], self.pool, scenarios, duration_s=p["duration_s"] or None,
@@ -133,10 +134,6 @@ class MocapSimNode(PlaybackNode):
                                f"({p['lead_in_s']:g} s standing first)")
 
     # ---------------------------------------------------------------- source: joint_states
-    def _on_timer(self) -> None:
-        self._publish_pairs(self.pairs.poll(time.monotonic()))
-        self.output.release()
-
     def _on_base(self, msg: PoseStamped) -> None:
         self._publish_pairs(self.pairs.base(stamp_to_ns(msg.header.stamp), pose_to_xyzquat(msg.pose),
                                             time.monotonic()))
@@ -158,8 +155,8 @@ class MocapSimNode(PlaybackNode):
                 continue
             if self.t0_ns is None:
                 self.t0_ns = t_ns
-            self.output.publish(pose_array_msg(msg.header.stamp, self.simulator.frame(q, (t_ns - self.t0_ns) * 1e-9),
-                                               MOCAP_FRAME))
+            self.pub.publish(pose_array_msg(msg.header.stamp, self.simulator.frame(q, (t_ns - self.t0_ns) * 1e-9),
+                                            MOCAP_FRAME))
 
     # ---------------------------------------------------------------- source: scenario
     def publish_sample(self, k: int, stamp: Any) -> None:

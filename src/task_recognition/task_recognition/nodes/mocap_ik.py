@@ -5,10 +5,12 @@ poses for occluded bodies), applies the calibration of eq. (12) (``calibration``
 ``task-recognition calibrate``), solves eq. (10)–(11) per frame warm-started from the previous one
 (:class:`task_recognition.mocap_tracking.MocapTracker`, as ``solve_recording`` does offline) and publishes ``joint_states`` (actuated joints, position and
 velocity by finite difference, stamped like the mocap frame) and ``base_pose`` (``PoseStamped`` in ``world``).
-A frame that cannot be solved is logged (throttled) and not published. Frames solved before ``joint_states`` has
-matched a subscriber (discovery can match it a second after the subscriber shows on the graph) are held, up to
-``hold_frames``, and sent in order once it has (:class:`~task_recognition.nodes.runner.HeldPublisher`); frames
-dropped meanwhile are logged.
+A frame that cannot be solved is logged (throttled) and not published. Both outputs are transient_local
+(:func:`~task_recognition.nodes.qos.relay_qos`, ``history_depth`` frames): discovery can match them to a
+subscriber a second after it shows on the graph, and a subscriber that requests transient_local (the mocap
+chain's recognizer) still gets the frames solved meanwhile; a volatile one gets the live stream. ``mocap/bodies``
+is subscribed with ``input_durability`` (transient_local behind ``mocap_sim`` following a robot; volatile, the
+default, for a volatile mocap driver).
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from ..mocap_tracking import MocapTracker
 from ..robot import load_robot
 from .conversions import joint_state_msg, pose_array_poses, pose_stamped_msg
 from .parameters import ParamSpec, declare_parameters, help_text
-from .qos import STREAM_QOS
-from .runner import HeldPublisher, run_node
+from .qos import DURABILITIES, incompatible_qos_warning, relay_qos, stream_qos
+from .runner import run_node
 
 NODE_NAME = "mocap_ik"
 SUMMARY = ("Motion-capture IK (Hak et al. 2012, eq. 10-12): mocap/bodies (PoseArray) -> joint_states + base_pose, "
@@ -56,8 +58,11 @@ SPECS = [
     ParamSpec("solver", str, "lm: bounded Levenberg-Marquardt; scipy_trf: scipy.optimize.least_squares",
               choices=("lm", "scipy_trf"), read_only=True),
     ParamSpec("failure_log_period_s", float, "throttle of the 'frame not solved' warning [s]", low=0.0, high=3600.0),
-    ParamSpec("hold_frames", int, "solved frames kept while joint_states has no matched subscriber, sent in order once "
-              "it has one (the start of the stream is not lost to discovery); 0: none", low=0, high=1_000_000,
+    ParamSpec("history_depth", int, "joint_states and base_pose are transient_local: the newest frames DDS keeps "
+              "for a subscription that requests transient_local and matches late", low=1, high=1_000_000,
+              read_only=True),
+    ParamSpec("input_durability", str, "durability requested of mocap/bodies: transient_local behind mocap_sim "
+              "following a robot (incompatible with a volatile publisher)", choices=tuple(DURABILITIES),
               read_only=True),
 ]
 OPTION_KEYS = ("position_weight", "orientation_weight", "max_iterations", "tolerance", "min_bodies",
@@ -88,11 +93,12 @@ class MocapIKNode(Node):
         self.t_prev: float | None = None  # stamp of the last solved frame [s]
         self.solved = 0
         self.failed = 0
-        self.joint_pub = self.create_publisher(JointState, "joint_states", STREAM_QOS)
-        self.base_pub = self.create_publisher(PoseStamped, "base_pose", STREAM_QOS)
-        self.output = HeldPublisher(self, [self.joint_pub, self.base_pub], p["hold_frames"])
-        self.create_timer(0.05, self.output.release)
-        self.create_subscription(PoseArray, "mocap/bodies", self._on_frame, STREAM_QOS)
+        self.joint_pub = self.create_publisher(JointState, "joint_states", relay_qos(p["history_depth"]))
+        self.base_pub = self.create_publisher(PoseStamped, "base_pose", relay_qos(p["history_depth"]))
+        durability = p["input_durability"]
+        self.create_subscription(PoseArray, "mocap/bodies", self._on_frame, stream_qos(0, durability),
+                                 event_callbacks=incompatible_qos_warning(self, "mocap/bodies", durability,
+                                                                          "input_durability"))
         self.get_logger().info(f"tracking {len(bodies)} bodies; solver {options.solver}")
 
     def _on_frame(self, msg) -> None:
@@ -114,9 +120,10 @@ class MocapIKNode(Node):
         self.t_prev = t_s
         self.solved += 1
         root_nv = self.robot.nv - len(self.robot.actuated_joints)
-        joints = joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
-                                 velocity[root_nv:])
-        self.output.publish(joints, pose_stamped_msg(msg.header.stamp, frame.q[:7]) if self.robot.free_flyer else None)
+        self.joint_pub.publish(joint_state_msg(msg.header.stamp, self.robot.actuated_joints, frame.q[self.joint_index],
+                                               velocity[root_nv:]))
+        if self.robot.free_flyer:
+            self.base_pub.publish(pose_stamped_msg(msg.header.stamp, frame.q[:7]))
 
 
 def main(argv: list[str] | None = None) -> int:

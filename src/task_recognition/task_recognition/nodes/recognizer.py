@@ -67,7 +67,7 @@ from .conversions import (OK, WARN, joint_state_fields, no_task, ns_to_stamp, re
                           result_to_diagnostics, segment_arrays, status_array)
 from .markers import result_marker_array
 from .parameters import ParamSpec, declare_parameters, help_text
-from .qos import LATCHED_QOS, stream_qos
+from .qos import DURABILITIES, LATCHED_QOS, incompatible_qos_warning, stream_qos
 from .runner import run_node
 
 NODE_NAME = "recognizer"
@@ -104,6 +104,10 @@ SPECS = [
               "later ones back (a publisher that lags) [s]", low=0.0, high=5.0),
     ParamSpec("queue_depth", int, "joint_states messages the middleware keeps while this node is busy",
               low=10, high=1_000_000, read_only=True),
+    ParamSpec("input_durability", str, "durability requested of joint_states and base_pose: volatile for a robot; "
+              "transient_local behind a relay (mocap_ik), which then delivers what it sent before matching this node "
+              "(incompatible with a volatile publisher: nothing arrives, logged)", choices=tuple(DURABILITIES),
+              read_only=True),
     ParamSpec("max_buffer_samples", int, "capacity of the sample buffer; the oldest samples are dropped beyond it",
               low=10, high=10_000_000),
     ParamSpec("min_motion_samples", int, "motions with fewer samples are refused", low=3, high=10_000_000),
@@ -160,11 +164,16 @@ class RecognizerNode(Node):
         self._reported_missing = 0
         self.analyses = 0
 
-        qos = stream_qos(self.values["queue_depth"])
+        durability = self.values["input_durability"]
+        qos = stream_qos(self.values["queue_depth"], durability)
+        def events(topic: str):
+            return incompatible_qos_warning(self, topic, durability, "input_durability")
         if self.values["use_base_pose"]:  # first: sources wait for joint_states subscribers, then publish both
-            self.create_subscription(PoseStamped, "base_pose", self._on_base_pose, qos)
+            self.create_subscription(PoseStamped, "base_pose", self._on_base_pose, qos,
+                                     event_callbacks=events("base_pose"))
         # raw: the serialized message, read by JointStateReader (an rclpy message object costs more than the intake)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state, qos, raw=True)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state, qos, raw=True,
+                                 event_callbacks=events("joint_states"))
         self.detected_pub = self.create_publisher(DiagnosticArray, "~/detected_tasks", LATCHED_QOS)
         self.report_pub = self.create_publisher(String, "~/report", LATCHED_QOS)
         self.segments_pub = self.create_publisher(DiagnosticArray, "~/segments", SEGMENT_QUEUE_DEPTH)

@@ -6,10 +6,8 @@
   per-message Python executor overhead: what lets the recognizer take a 1 kHz stream).
 * :class:`SubscriberGate` is the one "wait until N subscribers are there" of the project (simulators and
   replay start publishing only then, so the first sample is not lost to discovery); :func:`lacking_subscribers`
-  is the same check for a process that watches the graph (demo, tests).
-* :class:`HeldPublisher` is its counterpart for a relay, which cannot wait (``mocap_ik``, ``mocap_sim`` following a
-  robot): what it produces before its output is matched is held and sent in order once it is
-  (:class:`~task_recognition.held_output.HeldOutput`).
+  is the same check for a process that watches the graph (demo, tests). A relay, whose input keeps coming,
+  cannot wait: its output is transient_local instead (:func:`~task_recognition.nodes.qos.relay_qos`).
 """
 
 from __future__ import annotations
@@ -22,7 +20,6 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
 from ..errors import TaskRecognitionError
-from ..held_output import HeldOutput
 from .parameters import one_line
 
 
@@ -149,36 +146,3 @@ class SubscriberGate:
         """Wait again (e.g. before a loop starts over)."""
         self._started = time.monotonic()
         self._opened = None
-
-
-class HeldPublisher:
-    """Publishes a relay's output through a :class:`~task_recognition.held_output.HeldOutput` of ``capacity``:
-    while ``publishers[0]`` has no matched subscription, what :meth:`publish` is given is held, then sent in order
-    with the next item once it has one, or by :meth:`release` (call it from a timer). Logs the output's notes
-    (a warning when items start being dropped, a line when held ones are sent)."""
-
-    def __init__(self, node, publishers: Sequence[Any], capacity: int) -> None:
-        self.node = node
-        self.publishers = list(publishers)
-        self.output = HeldOutput(capacity, self.publishers[0].topic_name)
-
-    def matched(self) -> bool:
-        return self.publishers[0].get_subscription_count() > 0
-
-    def publish(self, *messages: Any) -> None:
-        """One message per publisher (None: nothing on that one), published together."""
-        self._send(self.output.offer(messages, self.matched()))
-
-    def release(self) -> None:
-        self._send(self.output.release(self.matched()))
-
-    def _send(self, items: list) -> None:
-        for messages in items:
-            for publisher, message in zip(self.publishers, messages):
-                if message is not None:
-                    publisher.publish(message)
-        for level, text in self.output.take_notes():
-            if level == "warn":  # rclpy wants one severity per call site
-                self.node.get_logger().warn(text)
-            else:
-                self.node.get_logger().info(text)
