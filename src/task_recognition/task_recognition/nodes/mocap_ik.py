@@ -97,8 +97,7 @@ class MocapIKNode(Node):
         self.base_pub = self.create_publisher(PoseStamped, "base_pose", relay_qos(p["history_depth"]))
         durability = p["input_durability"]
         self.create_subscription(PoseArray, "mocap/bodies", self._on_frame, stream_qos(0, durability),
-                                 event_callbacks=incompatible_qos_warning(self, "mocap/bodies", durability,
-                                                                          "input_durability"))
+                                 event_callbacks=incompatible_qos_warning(self, "mocap/bodies", durability))
         self.get_logger().info(f"tracking {len(bodies)} bodies; solver {options.solver}")
 
     def _on_frame(self, msg) -> None:

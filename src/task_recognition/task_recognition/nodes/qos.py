@@ -42,11 +42,14 @@ def relay_qos(depth: int) -> QoSProfile:
     """A relay's output: reliable, transient_local, keeping its newest ``depth`` samples for late subscriptions."""
     if depth < 1:
         raise ValueError(f"a relay's history depth must be >= 1, got {depth}")
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth), reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    qos = copy.copy(STREAM_QOS)  # a stream's reliability and history kind
+    qos.depth = int(depth)
+    qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return qos
 
 
-def incompatible_qos_warning(node, topic: str, durability: str, parameter: str) -> SubscriptionEventCallbacks:
+def incompatible_qos_warning(node, topic: str, durability: str,
+                             parameter: str = "input_durability") -> SubscriptionEventCallbacks:
     """Event callbacks of a stream subscription: one warning line per publisher of ``topic`` whose QoS does not
     match the subscription's (nothing arrives from it), naming the ``durability`` requested and the node's
     ``parameter`` that sets it."""

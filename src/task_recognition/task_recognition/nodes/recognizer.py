@@ -166,14 +166,12 @@ class RecognizerNode(Node):
 
         durability = self.values["input_durability"]
         qos = stream_qos(self.values["queue_depth"], durability)
-        def events(topic: str):
-            return incompatible_qos_warning(self, topic, durability, "input_durability")
         if self.values["use_base_pose"]:  # first: sources wait for joint_states subscribers, then publish both
             self.create_subscription(PoseStamped, "base_pose", self._on_base_pose, qos,
-                                     event_callbacks=events("base_pose"))
+                                     event_callbacks=incompatible_qos_warning(self, "base_pose", durability))
         # raw: the serialized message, read by JointStateReader (an rclpy message object costs more than the intake)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, qos, raw=True,
-                                 event_callbacks=events("joint_states"))
+                                 event_callbacks=incompatible_qos_warning(self, "joint_states", durability))
         self.detected_pub = self.create_publisher(DiagnosticArray, "~/detected_tasks", LATCHED_QOS)
         self.report_pub = self.create_publisher(String, "~/report", LATCHED_QOS)
         self.segments_pub = self.create_publisher(DiagnosticArray, "~/segments", SEGMENT_QUEUE_DEPTH)

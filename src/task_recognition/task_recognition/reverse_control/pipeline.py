@@ -84,8 +84,7 @@ def recognize(trajectory: JointTrajectory, pool: TaskPool, options: RecognitionO
         if isinstance(prepared, RecognitionResult):  # at rest, or cut at its stretches at rest
             return prepared
         result = _recognize(trajectory, pool, options, prepared)
-        lag = options.catch_up and prepared.reg is not None and prepared.reg.lag and lagged(result, pool)
-        transient = catch_up_mask(prepared.motion, pool) if lag else None
+        transient = catch_up_mask(prepared.motion, pool) if options.catch_up and lagged(result, pool) else None
         if transient is None:
             return result
         # servo-tracked: analysed again, each joint from when it caught up, from the same preparation
@@ -154,7 +153,7 @@ def _recognize(trajectory: JointTrajectory, pool: TaskPool, options: Recognition
     warnings: list[str] = [] if transient is None else [catch_up_warning(transient, motion)]
     recorded, recorded_reg = motion, reg
     motion, reg, errors, mask = _masked(motion, reg, errors, bounds.active, transient, pool.robot, warnings)
-    data = pool.robot.model.createData()  # one pinocchio work space for both passes
+    data = pool.robot.model.createData()  # one pinocchio work space for the coarse and the full kinematics
     coarse, computed, step = _coarse_problem(motion, pool, options.epsilon, reg, errors, mask, data)
     chosen, coarse_candidates, separation = select(method, coarse, pool)
     went_on = coarse.went_on_below_epsilon  # read now: the search for alternatives runs forward selection too
