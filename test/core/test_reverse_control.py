@@ -14,6 +14,7 @@ from task_recognition.reverse_control.candidates import build_candidates
 from task_recognition.reverse_control.gaze_point import diverged, estimate_gaze_point
 from task_recognition.reverse_control.kinematics import pool_kinematics
 from task_recognition.reverse_control.problem import SelectionProblem
+from task_recognition.reverse_control import robust
 from task_recognition.reverse_control.robust import space_with
 from task_recognition.reverse_control.row_space import RowSpace
 
@@ -129,6 +130,49 @@ def test_a_gazed_point_that_diverged_is_refined_again_from_the_optical_axis(runs
     candidates, space = space_with(problem, build_candidates(kin, motion, {"gaze": far}), truth, "gaze")
     assert np.linalg.norm(candidates.gaze_points["gaze"] - point) < 1e-4  # [m]
     assert space.residual_norm() <= problem.noise.epsilon(space)
+
+
+def _gaze_set_of_4a(runs, pool):
+    """Paper motion 4a on every 8th sample: its problem, candidates (gaze at its image-path estimate), true set."""
+    motion = prepare_motion(trajectory_of(runs["4a"], pool), pool.robot, pool.support.frame_id).every(8)
+    kin = pool_kinematics(motion, pool)
+    candidates = build_candidates(kin, motion, {"gaze": estimate_gaze_point(kin, "gaze", motion)})
+    return motion, kin, candidates, [gt.name for gt in runs["4a"].ground_truth]
+
+
+def test_a_gazed_point_refinement_is_computed_once_per_set_and_start_and_equals_one_computed_afresh(
+    runs, module_pool, monkeypatch
+):
+    """SelectionProblem.refined_point: space_with asked twice for the same set and start runs its
+    Levenberg–Marquardt fits once, and gives the gazed point and residual that a problem without the memo
+    computes, bit for bit."""
+    motion, kin, candidates, truth = _gaze_set_of_4a(runs, module_pool)
+    fits, original = [], robust.refine_gaze_point
+    monkeypatch.setattr(robust, "refine_gaze_point", lambda *args: fits.append(1) or original(*args))
+    problem = SelectionProblem(motion, kin, None)
+    first, first_space = space_with(problem, candidates, truth, "gaze")
+    once = len(fits)
+    again, again_space = space_with(problem, candidates, truth, "gaze")
+    assert once >= 1 and len(fits) == once  # the second call fits nothing
+    fresh, fresh_space = space_with(SelectionProblem(motion, kin, None), candidates, truth, "gaze")
+    assert len(fits) == 2 * once
+    assert not np.array_equal(first.gaze_points["gaze"], candidates.gaze_points["gaze"])  # it was refined
+    for points, space in ((again, again_space), (fresh, fresh_space)):
+        assert np.array_equal(points.gaze_points["gaze"], first.gaze_points["gaze"])
+        assert space.residual_norm() == first_space.residual_norm()
+
+
+def test_a_gazed_point_refined_to_the_point_it_had_leaves_the_candidates_unchanged(runs, module_pool, monkeypatch):
+    """space_with returns the candidates it was given (the same object, so fixed_point does not repeat a pruning
+    pass for them) when the refinement ends at the point they already look at, with the row space of the set:
+    physics nominal seed 0 random 000 ran three identical pruning passes, the point refined to its own bits."""
+    motion, kin, candidates, truth = _gaze_set_of_4a(runs, module_pool)
+    monkeypatch.setattr(robust, "refine_gaze_point", lambda kin, name, start, others, current: start.copy())
+    problem = SelectionProblem(motion, kin, None)
+    out, space = space_with(problem, candidates, truth, "gaze")
+    assert out is candidates
+    chain = problem.space_of(candidates, [n for n in truth if n != "gaze"] + ["gaze"])
+    assert space.residual_norm() == chain.residual_norm()
 
 
 @pytest.mark.parametrize("scenario_id", ["1", "2a", "2b", "3a", "3b", "4a", "4b", "5a", "5b"])

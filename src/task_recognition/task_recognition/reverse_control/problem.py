@@ -3,6 +3,8 @@ candidate sets (eq. 4), computed once per set of candidates."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..motion import Motion
@@ -53,6 +55,7 @@ class SelectionProblem:
         self.went_on_below_epsilon = False
         self._spaces: dict[tuple[Candidate, ...], RowSpace] = {}
         self._without_each: dict[tuple[Candidate, ...], np.ndarray] = {}  # (:meth:`_moments_without_each`)
+        self._refined: dict[tuple, np.ndarray | None] = {}  # (:meth:`refined_point`)
         # factorisations of the support and candidate rows (None: dependent rows), shared by the problems of one
         # motion and kinematics (``shares_rows_with``): they do not depend on the columns or the noise floor
         self._rows: dict[tuple[Candidate, ...], RowFactorisation | None] = (
@@ -90,6 +93,23 @@ class SelectionProblem:
         if key not in self._spaces:
             self._spaces[key] = self.base if not chain else self._space(chain[:-1]).added(chain[-1].jacobian)
         return self._spaces[key]
+
+    def refined_point(
+        self, candidates: Candidates, names: list[str], added: str, refine: Callable[[], np.ndarray | None]
+    ) -> np.ndarray | None:
+        """The gazed point ``refine()`` chooses for gaze task ``added`` in the set ``names`` (None: keep its point),
+        computed once per key: ``added``, the bytes of its gazed point and of its first estimate, and the
+        :class:`Candidate` objects of the other tasks of ``names`` in order (by identity: a candidate rebuilt with
+        another gazed point is a new key). ``refine`` must depend on nothing else but this problem (the
+        Levenberg–Marquardt fits of :func:`.robust.space_with` on the row space of those tasks): the selection asks
+        for the same refinement again in the pruning passes and completions that follow (physics nominal seed 0
+        random 000: 30 of 60 calls)."""
+        first = (candidates.estimates or {}).get(added)
+        key = (added, candidates.gaze_points[added].tobytes(), None if first is None else first.tobytes(),
+               tuple(candidates[n] for n in names if n != added))
+        if key not in self._refined:
+            self._refined[key] = refine()
+        return self._refined[key]
 
     def rows_of(self, candidates: Candidates, names: list[str]) -> RowFactorisation | None:
         """The :class:`RowFactorisation` of the support and the tasks ``names`` (in order), None if their rows are

@@ -20,6 +20,8 @@ six-task covering set at 2·10⁻⁷ of the motion, below the numerical floor).
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..pool import TaskPool
 from .candidates import Candidates
 from .gaze_point import diverged, refine_gaze_point, refine_gaze_point_on_axis
@@ -218,10 +220,23 @@ def space_with(
     problem: SelectionProblem, candidates: Candidates, names: list[str], added: str
 ) -> tuple[Candidates, RowSpace]:
     """Row space of ``names`` after ``added`` joined them: if ``added`` is a gaze task, with its gazed point
-    refined for this set first (the candidates returned carry the refined point when it helps)."""
+    refined for this set first (the candidates returned carry the refined point when it helps; they are the
+    candidates given, unchanged, when the point is not refined or is refined to the same point: a pruning pass is
+    repeated only for a changed point, :func:`fixed_point`). The refinement is computed once per set and start
+    (:meth:`SelectionProblem.refined_point`)."""
     if added not in candidates.gaze_points:
         return candidates, problem.space_of(candidates, names)
     others = problem.space_of(candidates, [n for n in names if n != added])
+    point = problem.refined_point(candidates, names, added, lambda: _refined_point(problem, candidates, others, added))
+    if point is not None and not np.array_equal(point, candidates.gaze_points[added]):
+        candidates = candidates.with_gaze_point(added, point, problem.kin, problem.motion)
+    return candidates, others.added(candidates[added].jacobian)
+
+
+def _refined_point(problem: SelectionProblem, candidates: Candidates, others: RowSpace, added: str) -> np.ndarray | None:
+    """The point gaze task ``added`` is refined to with the rows of ``others`` (None: its point is kept): from its
+    point, and from its first estimate when it has left it; from the optical axis too when the point kept has
+    diverged (:func:`.gaze_point.diverged`)."""
     current = others.added(candidates[added].jacobian)
     point = refine_gaze_point(problem.kin, added, candidates.gaze_points[added], others, current)
     first = candidates.estimate(added)
@@ -236,7 +251,4 @@ def space_with(
     if diverged(problem.kin, added, kept):  # a walk out along a flat valley, not a fit: from the optical axis too
         restart = refine_gaze_point_on_axis(problem.kin, added, kept, others)
         point = point if restart is None else restart
-    if point is None:
-        return candidates, current
-    candidates = candidates.with_gaze_point(added, point, problem.kin, problem.motion)
-    return candidates, others.added(candidates[added].jacobian)
+    return point
