@@ -140,26 +140,28 @@ def _gaze_set_of_4a(runs, pool):
     return motion, kin, candidates, [gt.name for gt in runs["4a"].ground_truth]
 
 
-def test_a_gazed_point_refinement_is_computed_once_per_set_and_start_and_equals_one_computed_afresh(
+def test_a_gazed_point_fit_is_computed_once_per_set_and_start_and_equals_one_computed_afresh(
     runs, module_pool, monkeypatch
 ):
-    """SelectionProblem.refined_point: space_with asked twice for the same set and start runs its
-    Levenberg–Marquardt fits once, and gives the gazed point and residual that a problem without the memo
-    computes, bit for bit."""
+    """SelectionProblem.refined_point: space_with asked again for the same set and candidates fits nothing; asked
+    for candidates whose point has left its first estimate, it fits from that point only (the fit from the
+    estimate, with the same rows, is the first call's); the points and residuals are those a problem without the
+    memo computes, bit for bit."""
     motion, kin, candidates, truth = _gaze_set_of_4a(runs, module_pool)
     fits, original = [], robust.refine_gaze_point
     monkeypatch.setattr(robust, "refine_gaze_point", lambda *args: fits.append(1) or original(*args))
     problem = SelectionProblem(motion, kin, None)
-    first, first_space = space_with(problem, candidates, truth, "gaze")
-    once = len(fits)
-    again, again_space = space_with(problem, candidates, truth, "gaze")
-    assert once >= 1 and len(fits) == once  # the second call fits nothing
-    fresh, fresh_space = space_with(SelectionProblem(motion, kin, None), candidates, truth, "gaze")
-    assert len(fits) == 2 * once
-    assert not np.array_equal(first.gaze_points["gaze"], candidates.gaze_points["gaze"])  # it was refined
-    for points, space in ((again, again_space), (fresh, fresh_space)):
-        assert np.array_equal(points.gaze_points["gaze"], first.gaze_points["gaze"])
-        assert space.residual_norm() == first_space.residual_norm()
+    first, _ = space_with(problem, candidates, truth, "gaze")
+    assert len(fits) == 1 and not np.array_equal(first.gaze_points["gaze"], candidates.gaze_points["gaze"])
+    again = space_with(problem, candidates, truth, "gaze")
+    assert len(fits) == 1
+    moved = space_with(problem, first, truth, "gaze")
+    assert len(fits) == 2
+    for given, (points, space) in ((candidates, again), (first, moved)):
+        expected, expected_space = space_with(SelectionProblem(motion, kin, None), given, truth, "gaze")
+        assert np.array_equal(points.gaze_points["gaze"], expected.gaze_points["gaze"])
+        assert space.residual_norm() == expected_space.residual_norm()
+    assert len(fits) == 2 + 1 + 2  # afresh: every fit
 
 
 def test_a_gazed_point_refined_to_the_point_it_had_leaves_the_candidates_unchanged(runs, module_pool, monkeypatch):

@@ -95,17 +95,19 @@ class SelectionProblem:
         return self._spaces[key]
 
     def refined_point(
-        self, candidates: Candidates, names: list[str], added: str, refine: Callable[[], np.ndarray | None]
+        self, candidates: Candidates, names: list[str], added: str, refine: Callable[[], np.ndarray | None],
+        start: np.ndarray | None = None, kind: str = "choice",
     ) -> np.ndarray | None:
-        """The gazed point ``refine()`` chooses for gaze task ``added`` in the set ``names`` (None: keep its point),
-        computed once per key: ``added``, the bytes of its gazed point and of its first estimate, and the
-        :class:`Candidate` objects of the other tasks of ``names`` in order (by identity: a candidate rebuilt with
-        another gazed point is a new key). ``refine`` must depend on nothing else but this problem (the
-        Levenberg–Marquardt fits of :func:`.robust.space_with` on the row space of those tasks): the selection asks
-        for the same refinement again in the pruning passes and completions that follow (physics nominal seed 0
-        random 000: 30 of 60 calls)."""
+        """The gazed point ``refine()`` gives for gaze task ``added`` in the set ``names`` from ``start`` (default
+        its gazed point; None: no better point), computed once per key: ``kind`` (which refinement), ``added``, the
+        bytes of ``start`` and of its first estimate, and the :class:`Candidate` objects of the other tasks of
+        ``names`` in order (by identity: a candidate rebuilt with another gazed point is a new key). ``refine``
+        must depend on nothing else but this problem (the Levenberg–Marquardt fits of :func:`.robust.space_with`
+        on the row space of those tasks): the selection asks for the same refinement again in the pruning passes
+        and completions that follow and in separation's steps (physics nominal seed 0 random 000: 30 of 60)."""
+        start = candidates.gaze_points[added] if start is None else start
         first = (candidates.estimates or {}).get(added)
-        key = (added, candidates.gaze_points[added].tobytes(), None if first is None else first.tobytes(),
+        key = (kind, added, start.tobytes(), None if first is None else first.tobytes(),
                tuple(candidates[n] for n in names if n != added))
         if key not in self._refined:
             self._refined[key] = refine()

@@ -227,28 +227,37 @@ def space_with(
     if added not in candidates.gaze_points:
         return candidates, problem.space_of(candidates, names)
     others = problem.space_of(candidates, [n for n in names if n != added])
-    point = problem.refined_point(candidates, names, added, lambda: _refined_point(problem, candidates, others, added))
+    point = problem.refined_point(candidates, names, added,
+                                  lambda: _refined_point(problem, candidates, names, others, added))
     if point is not None and not np.array_equal(point, candidates.gaze_points[added]):
         candidates = candidates.with_gaze_point(added, point, problem.kin, problem.motion)
     return candidates, others.added(candidates[added].jacobian)
 
 
-def _refined_point(problem: SelectionProblem, candidates: Candidates, others: RowSpace, added: str) -> np.ndarray | None:
-    """The point gaze task ``added`` is refined to with the rows of ``others`` (None: its point is kept): from its
-    point, and from its first estimate when it has left it; from the optical axis too when the point kept has
-    diverged (:func:`.gaze_point.diverged`)."""
-    current = others.added(candidates[added].jacobian)
-    point = refine_gaze_point(problem.kin, added, candidates.gaze_points[added], others, current)
+def _refined_point(
+    problem: SelectionProblem, candidates: Candidates, names: list[str], others: RowSpace, added: str
+) -> np.ndarray | None:
+    """The point gaze task ``added`` is refined to with the rows of ``others`` (the other tasks of ``names``; None:
+    its point is kept): from its point, and from its first estimate when it has left it (each fit computed once per
+    set and start, :meth:`SelectionProblem.refined_point`: the estimate is the point of the first fit of a set);
+    from the optical axis too when the point kept has diverged (:func:`.gaze_point.diverged`)."""
+    kin = problem.kin
+
+    def fitted(start: np.ndarray) -> np.ndarray | None:
+        return problem.refined_point(
+            candidates, names, added, start=start, kind="fit",
+            refine=lambda: refine_gaze_point(kin, added, start, others, others.added(kin.gaze_jacobian(added, start))))
+
+    point = fitted(candidates.gaze_points[added])
     first = candidates.estimate(added)
     if first is not None:  # refined in another set, the point may have left the true one: also from the estimate
-        best = current if point is None else others.added(problem.kin.gaze_jacobian(added, point))
-        start = others.added(problem.kin.gaze_jacobian(added, first))
-        other = refine_gaze_point(problem.kin, added, first, others, start)
-        other_space = start if other is None else others.added(problem.kin.gaze_jacobian(added, other))
+        best = others.added(candidates[added].jacobian if point is None else kin.gaze_jacobian(added, point))
+        other = fitted(first)
+        other_space = others.added(kin.gaze_jacobian(added, first if other is None else other))
         if other_space.residual_norm() < best.residual_norm():
             point = first if other is None else other
     kept = candidates.gaze_points[added] if point is None else point
-    if diverged(problem.kin, added, kept):  # a walk out along a flat valley, not a fit: from the optical axis too
-        restart = refine_gaze_point_on_axis(problem.kin, added, kept, others)
+    if diverged(kin, added, kept):  # a walk out along a flat valley, not a fit: from the optical axis too
+        restart = refine_gaze_point_on_axis(kin, added, kept, others)
         point = point if restart is None else restart
     return point
