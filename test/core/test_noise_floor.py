@@ -515,6 +515,16 @@ def test_position_limits_and_chatter_without_loops_are_their_sample_by_sample_de
         assert np.array_equal(_chatter(bounded, v), _chatter_by_loop(bounded, v))
 
 
+def _two_row_spaces_counted(monkeypatch, rng, weights: np.ndarray, nv: int, method: str):
+    """Two row spaces (random rows, 2 and 3 of them, on one random motion of ``weights.size`` samples) and the list
+    that NoiseFloor's ``method`` (the computation behind a memoised value) appends each row space it computes for."""
+    base = RowSpace(rng.normal(size=(weights.size, nv)), weights)
+    spaces = [base.added(rng.normal(size=(weights.size, 2, nv))), base.added(rng.normal(size=(weights.size, 3, nv)))]
+    computed, original = [], getattr(NoiseFloor, method)
+    monkeypatch.setattr(NoiseFloor, method, lambda self, space: computed.append(space) or original(self, space))
+    return spaces, computed
+
+
 def test_the_error_fields_outside_a_row_space_are_computed_once_per_space_and_are_the_projection(monkeypatch):
     """NoiseFloor.outside_per_sample is asked several times of the same row space by the selection (speed): it is
     computed once per row space, w_t ‖P e_t‖² of each field, whatever a caller does with the array it gets; another
@@ -524,17 +534,32 @@ def test_the_error_fields_outside_a_row_space_are_computed_once_per_space_and_ar
     weights = np.full(t, 0.01)
     fields = rng.normal(size=(2, t, nv))
     noise = NoiseFloor(weights, np.zeros((nv, nv)), 0.0, 0.0, None, VelocityErrors(fields, np.zeros(2)))
-    base = RowSpace(rng.normal(size=(t, nv)), weights)
-    spaces = [base.added(rng.normal(size=(t, 2, nv))), base.added(rng.normal(size=(t, 3, nv)))]
-    computed = []
-    original = NoiseFloor._outside_per_sample
-    monkeypatch.setattr(NoiseFloor, "_outside_per_sample", lambda self, space: computed.append(space) or original(self, space))
+    spaces, computed = _two_row_spaces_counted(monkeypatch, rng, weights, nv, "_outside_per_sample")
     for space in spaces + spaces:
         out = noise.outside_per_sample(space)
         inside = np.einsum("tnk,ftn->ftk", space.basis, fields)
         np.testing.assert_allclose(out, weights * (np.sum(fields**2, axis=2) - np.sum(inside**2, axis=2)), rtol=1e-12)
         out[:] = -1.0  # the caller's copy
     assert computed == spaces
+
+
+def test_the_noise_left_in_a_row_space_complement_is_computed_once_per_space_and_is_its_definition(monkeypatch):
+    """NoiseFloor.complement_noise is asked several times of the same row space by the selection (its ε, verdict
+    and significance tests; mocap05 seed 0, random 000-009: 241 calls, 81 row spaces): it is computed once per row
+    space, Σ_t w_t (tr Σ − tr QᵀΣQ); another row space gets its own, and no rows give the whole tangent space's."""
+    rng = np.random.default_rng(6)
+    t, nv = 30, 7
+    weights, noise_weights = np.full(t, 0.01), rng.uniform(0.01, 0.02, t)
+    root = rng.normal(size=(nv, nv))
+    cov = root @ root.T * 1e-4
+    noise = NoiseFloor(weights, cov, 0.0, 0.0, None, noise_weights=noise_weights)
+    spaces, computed = _two_row_spaces_counted(monkeypatch, rng, weights, nv, "_complement_noise")
+    for space in spaces + spaces:
+        inside = np.einsum("tnk,nm,tmk->t", space.basis, cov, space.basis)
+        assert noise.complement_noise(space) == pytest.approx(float(np.sum(noise_weights * (np.trace(cov) - inside))),
+                                                              rel=1e-12)
+    assert computed == spaces
+    assert noise.complement_noise() == pytest.approx(float(np.sum(noise_weights) * np.trace(cov)), rel=1e-12)
 
 
 def test_a_substitution_weighs_the_rows_a_task_adds_against_the_noise_along_them(pool: TaskPool):

@@ -58,6 +58,10 @@ class NoiseFloor:
     # keyed by identity, weakly: a row space is not kept alive for it)
     _outside: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary, init=False, repr=False,
                                                 compare=False)
+    # :meth:`complement_noise` of each row space asked for while it lives (the same: the selection's ε, verdict and
+    # significance tests ask for it of the same space several times)
+    _complement: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary, init=False,
+                                                   repr=False, compare=False)
 
     @classmethod
     def of(cls, motion: Motion, epsilon: float | None, errors: VelocityErrors | None = None) -> "NoiseFloor":
@@ -104,7 +108,17 @@ class NoiseFloor:
     def complement_noise(self, space: RowSpace | None = None) -> float:
         """Expected ∫‖P n‖² dt of the velocity noise n left in the complement of ``space``'s row space (None:
         no rows, the whole tangent space): Σ_t w_t (tr Σ − Σ_j q_jᵀ Σ q_j), with Σ the estimated velocity-noise
-        covariance, w_t the noise's weights (larger within half a smoothing window of either end)."""
+        covariance, w_t the noise's weights (larger within half a smoothing window of either end). Computed once per
+        row space."""
+        if space is None or not self.noise_cov.any():
+            return self._complement_noise(space)
+        known = self._complement.get(space)
+        if known is None:
+            known = self._complement[space] = self._complement_noise(space)
+        return known
+
+    def _complement_noise(self, space: RowSpace | None) -> float:
+        """:meth:`complement_noise`, computed."""
         cov = self.noise_cov
         if not cov.any():
             return 0.0
