@@ -16,7 +16,8 @@ from task_recognition.trajectory import JointTrajectory
 def test_two_analysis_processes_give_recognize_results_and_a_long_analysis_does_not_hold_back_a_short_one(
         config_dir) -> None:
     """The return is submitted first, the paper motion 0.2 s later (as the next motion would be): its result
-    comes before the return's, and both results equal ``recognize()`` here, field by field (floats bit for bit)."""
+    comes before the return's, and both results equal ``recognize()`` here, field by field (floats bit for bit),
+    but for the per-sample fits, which are not sent back (on none of the node's outputs)."""
     motion, ret = motion_and_return()
     options = RecognitionOptions()
     ready: list[list[int]] = []
@@ -47,3 +48,4 @@ def test_two_analysis_processes_give_recognize_results_and_a_long_analysis_does_
     pool = load_pool(config_dir / "task_pool.yaml")  # the workers' pool, loaded here
     assert result.to_dict() == recognize(motion, pool, options).to_dict()
     assert ret_result.to_dict() == recognize(ret, pool, options).to_dict()
+    assert result.first_iteration_fits == [] and ret_result.first_iteration_fits == []

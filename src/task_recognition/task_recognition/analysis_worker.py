@@ -49,14 +49,21 @@ def load(pool_path: str) -> None:
 
 def analyze(trajectory: JointTrajectory, options: RecognitionOptions,
             max_rate_hz: float = 0.0) -> tuple[RecognitionResult, float, int]:
-    """(result, analysis time [s], k) of ``trajectory`` analysed on every k-th sample (:func:`decimated`)."""
+    """(result, analysis time [s], k) of ``trajectory`` analysed on every k-th sample (:func:`decimated`).
+
+    The result comes back without its ``first_iteration_fits``: the per-sample fits (for plots, ~99% of a pickled
+    result: 170 kB for 600 samples) are on none of the node's outputs, and a pickle beyond the pipe's 64 kB
+    makes the worker's write wait on the parent's reader thread, chunk by chunk.
+    """
     if _POOL is None:
         msg = "analysis worker used before load()"
         raise RuntimeError(msg)
     started = time.perf_counter()
     trajectory, step = decimated(trajectory, max_rate_hz)
     result = recognize(trajectory, _POOL, options)
-    return result, time.perf_counter() - started, step
+    elapsed = time.perf_counter() - started
+    result.first_iteration_fits = []
+    return result, elapsed, step
 
 
 def start(pool_path: Path, on_ready: Callable[[int], None] | None = None) -> ProcessPoolExecutor:
