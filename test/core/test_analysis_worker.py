@@ -1,8 +1,10 @@
-"""The recognizer's analysis processes (no ROS): results equal ``recognize()`` in this process, and with two
-processes a long analysis (a motion the pool does not explain) does not hold back a short one."""
+"""The recognizer's analysis processes (no ROS): results equal ``recognize()`` in this process, with two
+processes a long analysis (a motion the pool does not explain) does not hold back a short one, and an analysis
+started early (a foreseen motion) is taken only for an equal trajectory."""
 
 from __future__ import annotations
 
+import copy
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -49,3 +51,23 @@ def test_two_analysis_processes_give_recognize_results_and_a_long_analysis_does_
     assert result.to_dict() == recognize(motion, pool, options).to_dict()
     assert ret_result.to_dict() == recognize(ret, pool, options).to_dict()
     assert result.first_iteration_fits == [] and ret_result.first_iteration_fits == []
+
+
+def test_a_foreseen_analysis_is_taken_for_an_equal_trajectory_and_never_for_another(config_dir) -> None:
+    """foresee(motion), then run() of an equal copy returns that very analysis (the same result object, no second
+    one); after foresee(motion), run() of the motion less its last sample analyses that one: its result equals
+    ``recognize()`` of it here, not the foreseen motion's."""
+    motion, _ = motion_and_return()
+    shorter = motion.slice(0, motion.n_samples - 1)
+    options = RecognitionOptions()
+    workers = AnalysisProcesses(config_dir / "task_pool.yaml", 1)
+    try:
+        foreseen = workers.foresee(motion, options)
+        assert workers.run(copy.deepcopy(motion), options) is foreseen.result()
+        workers.foresee(motion, options)
+        result, _, _ = workers.run(shorter, options)
+    finally:
+        workers.shutdown()
+    pool = load_pool(config_dir / "task_pool.yaml")
+    assert result.to_dict() == recognize(shorter, pool, options).to_dict()
+    assert result.to_dict() != foreseen.result()[0].to_dict()

@@ -16,8 +16,9 @@ import os
 import signal
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable
@@ -25,8 +26,7 @@ from typing import Callable
 from .pool import TaskPool, load_pool
 from .results import RecognitionResult
 from .reverse_control import RecognitionOptions, recognize
-from .trajectory import decimated
-from .trajectory import JointTrajectory
+from .trajectory import JointTrajectory, decimated, same_trajectory
 
 _POOL: TaskPool | None = None
 
@@ -82,6 +82,22 @@ def start(pool_path: Path, on_ready: Callable[[int], None] | None = None) -> Pro
     return executor
 
 
+@dataclass
+class _Job:
+    """An analysis given to worker ``slot`` (then run by ``executor``), and what it analyses."""
+
+    trajectory: JointTrajectory
+    options: RecognitionOptions
+    max_rate_hz: float
+    slot: int
+    executor: ProcessPoolExecutor
+    future: Future
+
+    def analyses(self, trajectory: JointTrajectory, options: RecognitionOptions, max_rate_hz: float) -> bool:
+        return options == self.options and max_rate_hz == self.max_rate_hz and \
+            same_trajectory(trajectory, self.trajectory)
+
+
 class AnalysisProcesses:
     """``count`` worker processes (:func:`start`); :meth:`run` gives an analysis to the least busy one.
 
@@ -89,7 +105,8 @@ class AnalysisProcesses:
     ``count`` threads calling it, ``count`` analyses run side by side, so a long one (an unexplained motion)
     does not hold back the next. Results may then come out of order; each carries its motion. A worker that
     died is replaced by a new one (its analysis fails with :class:`BrokenProcessPool`, the others go on).
-    ``on_ready(pids)`` is called once, when every worker has loaded the pool.
+    ``on_ready(pids)`` is called once, when every worker has loaded the pool. :meth:`foresee` starts an analysis
+    before it is asked for (a motion foreseen by the stream, :mod:`~task_recognition.stream_foresight`).
     """
 
     def __init__(self, pool_path: Path, count: int = 1, on_ready: Callable[[list[int]], None] | None = None) -> None:
@@ -102,6 +119,7 @@ class AnalysisProcesses:
         self._on_ready = on_ready
         self._executors = [start(pool_path, self._one_ready) for _ in range(count)]
         self._running = [0] * count
+        self._foreseen: _Job | None = None
 
     @property
     def count(self) -> int:
@@ -114,24 +132,53 @@ class AnalysisProcesses:
         if done and self._on_ready is not None:
             self._on_ready(sorted(self._ready))
 
-    def run(self, trajectory: JointTrajectory, options: RecognitionOptions,
-            max_rate_hz: float = 0.0) -> tuple[RecognitionResult, float, int]:
-        """:func:`analyze` in the worker with the fewest analyses running (the first of them on a tie)."""
+    def _submit(self, trajectory: JointTrajectory, options: RecognitionOptions, max_rate_hz: float) -> _Job:
+        """:func:`analyze` given to the worker with the fewest analyses running (the first of them on a tie)."""
         with self._lock:
             k = min(range(len(self._executors)), key=self._running.__getitem__)
             self._running[k] += 1
             executor = self._executors[k]
         try:
-            return executor.submit(analyze, trajectory, options, max_rate_hz).result()
+            future = executor.submit(analyze, trajectory, options, max_rate_hz)
+        except BrokenProcessPool as err:  # the worker died since its last analysis
+            future = Future()
+            future.set_exception(err)
+        future.add_done_callback(lambda _: self._finished(k))
+        return _Job(trajectory, options, max_rate_hz, k, executor, future)
+
+    def _finished(self, k: int) -> None:
+        with self._lock:
+            self._running[k] -= 1
+
+    def foresee(self, trajectory: JointTrajectory, options: RecognitionOptions, max_rate_hz: float = 0.0) -> Future:
+        """Start analysing ``trajectory`` now (its future): the next :meth:`run` takes this analysis's result if
+        it is asked for the same (equal trajectory, bit for bit, and options), and cancels it otherwise."""
+        job = self._submit(trajectory, options, max_rate_hz)
+        with self._lock:
+            previous, self._foreseen = self._foreseen, job
+        if previous is not None:
+            previous.future.cancel()
+        return job.future
+
+    def run(self, trajectory: JointTrajectory, options: RecognitionOptions,
+            max_rate_hz: float = 0.0) -> tuple[RecognitionResult, float, int]:
+        """:func:`analyze` in the worker with the fewest analyses running, or the foreseen analysis of the same."""
+        with self._lock:
+            job, self._foreseen = self._foreseen, None
+        if job is not None and not job.analyses(trajectory, options, max_rate_hz):
+            job.future.cancel()  # the motion did not come as foreseen (a late sample) or the options changed
+            job = None
+        job = job or self._submit(trajectory, options, max_rate_hz)
+        try:
+            return job.future.result()
         except BrokenProcessPool:
             with self._lock:
-                if self._executors[k] is executor:  # not yet replaced by another caller
-                    self._executors[k] = start(self.pool_path)
+                if self._executors[job.slot] is job.executor:  # not yet replaced by another caller
+                    self._executors[job.slot] = start(self.pool_path)
             raise
-        finally:
-            with self._lock:
-                self._running[k] -= 1
 
     def shutdown(self) -> None:
+        if self._foreseen is not None:
+            self._foreseen.future.cancel()
         for executor in self._executors:
             executor.shutdown(wait=False, cancel_futures=True)

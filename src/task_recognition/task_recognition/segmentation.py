@@ -170,6 +170,11 @@ class MotionSegmenter:
         """Stamp of the newest buffered sample [s] (None when empty)."""
         return self._ring.time_at(self._ring.total - 1) if self._ring.count else None
 
+    def may_settle_by(self, t_s: float) -> bool:
+        """Whether the motion in progress may have ended by stamp ``t_s`` (if the speed stays below the threshold)."""
+        since = self._below_since if self._below_since is not None else self.last_stamp_s
+        return self.in_motion and since is not None and t_s - since >= self.params.settle_time_s - 1e-9
+
     def add_base_pose(self, t_s: float, pose: np.ndarray) -> None:
         """Store the base placement ``[x, y, z, qx, qy, qz, qw]`` stamped ``t_s`` [s] (any order w.r.t. joints)."""
         self._base.add(t_s, pose)

@@ -97,6 +97,16 @@ class PartialSamples:
         if width is not None:
             self.width = width
 
+    def complete_run(self) -> list[tuple[int, np.ndarray]]:
+        """The held samples, oldest first, up to the first incomplete one (what :meth:`release` would hand on
+        if no part came any more), as ``(stamp, row)``; held still."""
+        run = []
+        for stamp_ns in self._stamps:
+            if not self.is_complete(stamp_ns):
+                break
+            run.append((stamp_ns, self._rows[stamp_ns]))
+        return run
+
     def release(self, upto_ns: int | None = None,
                 waits: Callable[[int], bool] | None = None) -> Iterator[tuple[int, np.ndarray, bool]]:
         """Hand on, oldest first, the held samples stamped at or before ``upto_ns`` (all if None), as

@@ -36,6 +36,8 @@ What it does with the stream, in order:
    sample lost, dropped or repaired during it, and for an end that was not a settled rest.
 8. **Base poses** are matched by stamp (see the segmenter); a motion waits up to ``stream_timeout_s`` of idle
    time for the base poses of its last samples.
+9. **Foresight** (``foresee``): a motion that ends among the held samples is foreseen
+   (:class:`MotionForeseen`, :mod:`~task_recognition.stream_foresight`) before its :class:`MotionReady`.
 """
 
 from __future__ import annotations
@@ -47,7 +49,9 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .segmentation import MotionSegmenter, Segment, SegmentationParams
-from .stream_events import Event, MotionReady, MotionRefused, Notice, StreamParams, StreamStats, joint_list
+from .stream_events import (Event, MotionForeseen, MotionReady, MotionRefused, Notice, StreamParams, StreamStats,
+                            joint_list)
+from .stream_foresight import Foresight
 from .stream_intake import StreamIntake
 
 MAX_IDLE_STEP_S = 0.1  # idle time grows by at most this per poll (a stalled process polls late, not idle)
@@ -82,11 +86,12 @@ class StreamSession:
             before it. Live streams leave it False.
         on_sample: called with (stamp [ns], positions (n,) in :attr:`joint_names` order) for every complete sample,
             in stamp order (offline readers that analyse a recording whole).
+        foresee: hand out :class:`MotionForeseen` events (a live analysis started early).
     """
 
     def __init__(self, params: StreamParams, segmentation: SegmentationParams, source: str = "joint stream",
                  required_joints: Sequence[str] = (), use_base_pose: bool = False, recording_start: bool = False,
-                 on_sample: Callable[[int, np.ndarray], None] | None = None) -> None:
+                 on_sample: Callable[[int, np.ndarray], None] | None = None, foresee: bool = False) -> None:
         params.validate()
         segmentation.validate()
         self.params = params
@@ -96,6 +101,7 @@ class StreamSession:
         self.use_base_pose = use_base_pose
         self.recording_start = recording_start
         self.on_sample = on_sample
+        self.foresight = Foresight() if foresee else None
         self._motions_seen = 0  # motions that ended, refused or not (recording_start applies to the first)
         self.stats = StreamStats()
         self.intake = StreamIntake(params, self.stats, self, source)
@@ -122,6 +128,8 @@ class StreamSession:
         self._quiet_polls = 0
         self.intake.message(stamp_ns, names, positions, now_s)
         self._feed_if_due()
+        if self.foresight is not None:
+            self._foresee()
 
     def reject_message(self, why: str) -> None:
         """A joint message that could not be read at all (``why``): counted as rejected, with a notice."""
@@ -268,6 +276,12 @@ class StreamSession:
                         f"{self.segmentation.max_buffer_samples}): oldest samples dropped", "buffer")
         for segment in batch.segments:
             self._on_segment(segment)
+
+    def _foresee(self) -> None:
+        segment = self.foresight.look(self.segmenter, self._feed_t, self._feed_q, self.intake.foreseeable())
+        if segment is not None and isinstance(self._vet(segment, self._motions_seen == 0 and self.recording_start),
+                                              MotionReady):
+            self._events.append(MotionForeseen(segment.trajectory))
 
     def _close(self, reason: str) -> None:
         if self.segmenter is None:

@@ -1,5 +1,5 @@
 """What a :class:`~task_recognition.stream.StreamSession` is configured with and hands out: its parameters,
-its counters and its events (a motion to analyse, a refused motion, a notice to log)."""
+its counters and its events (a motion to analyse, a refused motion, a notice to log, a motion foreseen)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from typing import Sequence
 from .config import check_fields
 from .errors import ConfigError
 from .segments import Segment
+from .trajectory import JointTrajectory
 
 NS = 1_000_000_000
 
@@ -99,6 +100,14 @@ class MotionReady:
 
 
 @dataclass
+class MotionForeseen:
+    """The motion that ends among the samples still held (:mod:`~task_recognition.stream_foresight`), if none of
+    them comes late: its :class:`MotionReady` follows, with an equal trajectory unless one did."""
+
+    trajectory: JointTrajectory
+
+
+@dataclass
 class MotionRefused:
     """A motion that must not be analysed, and why (one line)."""
 
@@ -108,7 +117,7 @@ class MotionRefused:
     samples: int
 
 
-Event = Notice | MotionReady | MotionRefused
+Event = Notice | MotionReady | MotionRefused | MotionForeseen
 
 
 def joint_list(names: Sequence[str], shown: int = 3) -> str:

@@ -108,6 +108,11 @@ class StreamIntake:
         self._drop_restart_candidate()
         self._release(None)
 
+    def foreseeable(self) -> list[tuple[int, np.ndarray]]:
+        """The held samples that come next if none comes late: the complete ones, in stamp order, up to the first
+        incomplete one; none while a message older than the released ones may be a restart."""
+        return [] if self._restart_candidate is not None else self._held.complete_run()
+
     def _set_stamped(self, stamped: bool) -> None:
         """Stamped parts merge within ``merge_tolerance_s``; arrival-stamped ones within the reorder window."""
         self._stamped = stamped

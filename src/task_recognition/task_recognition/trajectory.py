@@ -82,6 +82,17 @@ class JointTrajectory:
                                self.source, list(self.warnings), list(self.unknown_names))
 
 
+def same_trajectory(a: JointTrajectory, b: JointTrajectory) -> bool:
+    """Whether ``a`` and ``b`` hold the same data, bit for bit: stamps, names, positions, base poses, source, notes."""
+    arrays = [(a.times_s, b.times_s), (a.positions, b.positions)]
+    if (a.base_poses is None) != (b.base_poses is None):
+        return False
+    if a.base_poses is not None:
+        arrays.append((a.base_poses, b.base_poses))
+    return (a.joint_names == b.joint_names and a.source == b.source and a.warnings == b.warnings
+            and a.unknown_names == b.unknown_names and all(np.array_equal(x, y) for x, y in arrays))
+
+
 def support_base_placement(robot: RobotModel, q: np.ndarray, support_frame_id: int, oMsupport: pin.SE3,
                            data: pin.Data | None = None) -> pin.SE3:
     """Base placement that puts the support frame at ``oMsupport`` given the joint angles of ``q`` (``data``: a

@@ -33,7 +33,8 @@ whole stream handling at 1 kHz. Callbacks run on one executor thread (rclpy's Ev
 ``analysis_processes`` worker processes (:class:`task_recognition.analysis_worker.AnalysisProcesses`), so samples
 keep being read, at 1 kHz, during an analysis, and a motion the pool does not explain (seconds of analysis) does
 not hold back the next motion's result. With more than one, results are published as their analyses end: a
-result may come before that of an earlier motion (each is stamped with its motion's last sample).
+result may come before that of an earlier motion (each is stamped with its motion's last sample). A motion's
+analysis starts when its end is foreseen, before the reorder window lets its last samples through (results equal).
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ from .. import analysis_worker
 from ..reverse_control import RecognitionOptions
 from ..results import AT_REST_NOTE, Method, RecognitionResult
 from ..segmentation import SegmentationParams
-from ..stream import MotionReady, MotionRefused, Notice, StreamParams, StreamSession
+from ..stream import MotionForeseen, MotionReady, MotionRefused, Notice, StreamParams, StreamSession
 from .conversions import (OK, WARN, joint_state_fields, no_task, ns_to_stamp, result_caveat, result_flagged,
                           result_to_diagnostics, segment_arrays, status_array)
 from .markers import result_marker_array
@@ -155,14 +156,13 @@ class RecognizerNode(Node):
         self.session = self._new_session()
         self._reader = JointStateReader()
         count = self.values["analysis_processes"]  # processes: an analysis never stalls the intake
-        self._workers = analysis_worker.AnalysisProcesses(pool_path, count, self._worker_ready)
+        self._workers = analysis_worker.AnalysisProcesses(  # logged once every process has loaded the pool
+            pool_path, count, lambda pids: self.get_logger().info(f"{WORKER_READY} (pid {', '.join(map(str, pids))})"))
         self._publisher = ThreadPoolExecutor(max_workers=count, thread_name_prefix="results")  # wait for the workers
         self._publishing = threading.Lock()  # one result's outputs at a time, and its analysis number
         self._logged: dict[str, float] = {}
         self._pending: list[Future] = []
-        self.backlog_refused = 0
-        self._reported_missing = 0
-        self.analyses = 0
+        self.backlog_refused = self._reported_missing = self.analyses = 0
 
         durability = self.values["input_durability"]
         qos = stream_qos(self.values["queue_depth"], durability)
@@ -184,18 +184,14 @@ class RecognizerNode(Node):
         self.get_logger().info(f"listening on {self.source}; results on {self.detected_pub.topic_name} and "
                                f"{self.report_pub.topic_name}; method {self.values['method']}")
 
-    def _worker_ready(self, pids: list[int]) -> None:
-        self.get_logger().info(f"{WORKER_READY} (pid {', '.join(map(str, pids))})")
-
     def _new_session(self) -> StreamSession:
         return StreamSession(stream_params(self.values), segmentation_params(self.values), source=self.source,
                              required_joints=self.pool.robot.controlled_joints,
-                             use_base_pose=self.values["use_base_pose"])
+                             use_base_pose=self.values["use_base_pose"], foresee=True)
 
     def _on_parameters_set(self, params) -> None:
         """Apply accepted changes: analysis options at the next analysis, stream and segmentation at once."""
-        for param in params:
-            self.values[param.name] = param.value
+        self.values.update((param.name, param.value) for param in params)
         if any(param.name in SEGMENTATION_KEYS + STREAM_KEYS for param in params):
             try:
                 self.session = self._new_session()
@@ -235,6 +231,8 @@ class RecognizerNode(Node):
                                {"start_s": event.start_s, "end_s": event.end_s, "samples": event.samples})
             elif isinstance(event, Notice):
                 self._log(event.level, event.key, event.text)
+            elif isinstance(event, MotionForeseen) and self.values["auto_analyze"]:  # its end still held: start now
+                self._workers.foresee(event.trajectory, *self._analysis_options())
 
     # -------------------------------------------------------------------------------------------- analysis
     def _submit(self, motion: MotionReady) -> None:
@@ -254,10 +252,7 @@ class RecognizerNode(Node):
         """Run reverse control on ``motion`` and publish; (success, message) for the service."""
         segment = motion.segment
         try:
-            options = RecognitionOptions(method=Method(self.values["method"]),
-                                         epsilon=self.values["epsilon"] if self.values["epsilon"] > 0 else None,
-                                         skip_ms=self.values["skip_ms"])
-            result, elapsed, step = self._workers.run(segment.trajectory, options, self.values["max_analysis_rate_hz"])
+            result, elapsed, step = self._workers.run(segment.trajectory, *self._analysis_options())
         except TaskRecognitionError as err:
             self.get_logger().error(f"analysis of {segment.start_s:.3f}-{segment.end_s:.3f} s failed: {err}")
             return False, f"analysis failed: {err}"
@@ -278,6 +273,12 @@ class RecognizerNode(Node):
         self.get_logger().info(f"detected: {names} ({elapsed:.3f} s analysis){caveat}")
         return True, f"detected: {names} (motion {segment.start_s:.3f}-{segment.end_s:.3f} s, " \
                      f"{segment.n_samples} samples){caveat}"
+
+    def _analysis_options(self) -> tuple[RecognitionOptions, float]:
+        values = self.values
+        options = RecognitionOptions(method=Method(values["method"]), skip_ms=values["skip_ms"],
+                                     epsilon=values["epsilon"] if values["epsilon"] > 0 else None)
+        return options, values["max_analysis_rate_hz"]
 
     def publish_result(self, result: RecognitionResult, motion: MotionReady, analysis_time_s: float,
                        step: int = 1) -> None:
@@ -310,8 +311,7 @@ class RecognizerNode(Node):
         elif isinstance(target, MotionRefused):
             response.success, response.message = False, target.reason
         else:
-            future: Future = self._publisher.submit(self.analyze, target)
-            response.success, response.message = future.result()
+            response.success, response.message = self._publisher.submit(self.analyze, target).result()
         return response
 
     # ------------------------------------------------------------------------------------------- reporting
