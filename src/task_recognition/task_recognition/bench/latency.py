@@ -5,7 +5,9 @@
 
 A motion ends for the recognizer when the robot has rested ``settle_time_s``; its last sample is the one at which
 it settled. The latency includes the reorder window, the analysis (``analysis_ms_median`` is reported apart) and
-two DDS hops on this machine.
+two DDS hops on this machine; ``non_analysis_ms_median`` is the median over results of each one's latency minus
+its own analysis time (the median latency minus the median analysis mixes results: on a loaded machine, where an
+analysis's wall time varies twofold, that difference says little).
 
 The stream alternates paper motions and min-jerk returns to half-sitting, which the recognizer sees as motions
 too (half of the results). A return is no stack of tasks: the pool does not explain it, and its analysis (the
@@ -40,10 +42,12 @@ def main(argv: list[str]) -> int:
     analysis = np.array([r.report.get("analysis_time_s", np.nan) for r in run.results]) * 1e3
     paper = {id(result) for _, result in run.matched() if result is not None}
     kinds = {"paper": [r for r in run.results if id(r) in paper], "returns": [r for r in run.results if id(r) not in paper]}
-    figures = {"rate_hz": args.rate, "results": int(latencies.size), **_figures(latencies, analysis)}
+    figures = {"rate_hz": args.rate, "results": int(latencies.size), **_figures(latencies, analysis),
+               "non_analysis_ms_median": _non_analysis(run, run.results)}
     for kind, results in kinds.items():
         figures[kind] = {"results": len(results), **_figures(run.latencies_ms(results), np.array(
-            [r.report.get("analysis_time_s", np.nan) for r in results]) * 1e3)}
+            [r.report.get("analysis_time_s", np.nan) for r in results]) * 1e3),
+            "non_analysis_ms_median": _non_analysis(run, results)}
     figures["latencies_ms"] = [_round(v) for v in latencies]
     print(json.dumps(figures) if args.json else "\n".join(f"{k:>20}: {v}" for k, v in figures.items()))
     return 0
@@ -54,6 +58,13 @@ def _figures(latencies: np.ndarray, analysis: np.ndarray) -> dict:
     return {"latency_ms": {"median": _round(np.median(latencies)), "p90": _round(np.percentile(latencies, 90)),
                            "max": _round(np.max(latencies))} if latencies.size else None,
             "analysis_ms_median": _round(np.nanmedian(analysis)) if np.isfinite(analysis).any() else None}
+
+
+def _non_analysis(run, results: list) -> float | None:
+    """Median over ``results`` of latency − that result's analysis time [ms] (the stream, hops, DDS)."""
+    diffs = [latency[0] - r.report["analysis_time_s"] * 1e3 for r in results
+             if (latency := run.latencies_ms([r])).size and "analysis_time_s" in r.report]
+    return _round(np.median(diffs)) if diffs else None
 
 
 def _round(value: float) -> float:
