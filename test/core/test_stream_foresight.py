@@ -4,6 +4,7 @@ a sample that comes late inside the reorder window makes the foreseen motion dif
 
 from __future__ import annotations
 
+import numpy as np
 from stream_data import motion_stream
 from test_stream import PARAMS, SEGMENTATION, Message, messages, motions, reference
 
@@ -11,12 +12,15 @@ from task_recognition.stream import MotionForeseen, MotionReady, StreamSession
 from task_recognition.trajectory import same_trajectory
 
 
-def _feed(msgs: list[Message]) -> list[tuple[int, object]]:
-    """(stamp of the message after which it came, event) for every foreseen and handed-out motion."""
-    session = StreamSession(PARAMS, SEGMENTATION, "test", foresee=True)
+def _feed(msgs: list[Message], base_lag: int | None = None) -> list[tuple[int, object]]:
+    """(stamp of the message after which it came, event) for every foreseen and handed-out motion. With
+    ``base_lag``, a base pose (the identity) follows each joint message, for the sample ``base_lag`` samples back."""
+    session = StreamSession(PARAMS, SEGMENTATION, "test", use_base_pose=base_lag is not None, foresee=True)
     out = []
-    for msg in msgs:
+    for k, msg in enumerate(msgs):
         session.joint_state(msg.stamp_ns, msg.names, msg.positions, msg.arrival_s)
+        if base_lag is not None and k >= base_lag:
+            session.base_pose(msgs[k - base_lag].stamp_ns, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], msg.arrival_s)
         out += [(msg.stamp_ns, e) for e in session.take_events() if isinstance(e, (MotionForeseen, MotionReady))]
     return out
 
@@ -48,3 +52,17 @@ def test_a_sample_late_inside_the_window_makes_the_foreseen_motion_differ_from_t
     assert foreseen and not same_trajectory(foreseen[0].trajectory, ready.segment.trajectory)
     assert foreseen[0].trajectory.n_samples == ready.segment.n_samples - 1
     assert same_trajectory(ready.segment.trajectory, clean.segment.trajectory)
+
+
+def test_with_base_poses_a_motion_is_foreseen_only_with_the_base_poses_of_all_its_samples() -> None:
+    """use_base_pose: with each base pose right after its joint message, the foreseen motion carries base poses and
+    equals the MotionReady; with the base stream 8 samples (40 ms) behind, the motion handed out waits for its
+    base poses, and none is foreseen without them (its analysis would be thrown away)."""
+    stream = motion_stream(seed=1)
+    (_, foreseen), (_, ready) = _feed(messages(stream), base_lag=0)
+    assert isinstance(foreseen, MotionForeseen) and foreseen.trajectory.base_poses is not None
+    assert same_trajectory(foreseen.trajectory, ready.segment.trajectory)
+    events = [e for _, e in _feed(messages(stream), base_lag=8)]
+    (ready,) = motions(events)
+    assert ready.segment.trajectory.base_poses is not None and np.all(ready.segment.trajectory.base_poses[:, 6] == 1.0)
+    assert all(e.trajectory.base_poses is not None for e in events if isinstance(e, MotionForeseen))

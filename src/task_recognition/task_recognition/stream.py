@@ -278,7 +278,9 @@ class StreamSession:
             self._on_segment(segment)
 
     def _foresee(self) -> None:
-        segment = self.foresight.look(self.segmenter, self._feed_t, self._feed_q, self.intake.foreseeable())
+        segmenter = self.segmenter
+        segment = self.foresight.look(segmenter, self._feed_t, self._feed_q, self.intake.foreseeable(),
+                                      self.use_base_pose and segmenter is not None and segmenter.has_base_poses)
         if segment is not None and isinstance(self._vet(segment, self._motions_seen == 0 and self.recording_start),
                                               MotionReady):
             self._events.append(MotionForeseen(segment.trajectory))

@@ -30,10 +30,12 @@ class Foresight:
         self._foreseen = False  # the motion in progress was foreseen
 
     def look(self, segmenter: MotionSegmenter | None, pending_t: Sequence[float], pending_q: Sequence[np.ndarray],
-             held: Sequence[tuple[int, np.ndarray]]) -> Segment | None:
+             held: Sequence[tuple[int, np.ndarray]], base_poses: bool = False) -> Segment | None:
         """The motion the segmenter will cut from the samples accepted but not yet fed (``pending_t`` [s],
         ``pending_q``) and the held ones (``held``: (stamp [ns], positions), in the order they would be handed on)
-        if they come as they are, when it may end among them and was not foreseen yet; else None."""
+        if they come as they are, when it may end among them and was not foreseen yet; else None. With
+        ``base_poses``, a motion is foreseen only once the base poses of all its samples are in (the motion handed
+        out waits for them: one foreseen without them would be analysed for nothing)."""
         if segmenter is None or not segmenter.in_motion:
             self._foreseen = False
             return None
@@ -42,7 +44,7 @@ class Foresight:
         fork = copy.deepcopy(segmenter)  # the session's conversion of stamps, so that the samples are equal
         batch = fork.add_many(np.array([*pending_t, *(stamp_ns * 1e-9 for stamp_ns, _ in held)]),
                               np.array([*pending_q, *(row for _, row in held)]))
-        if not batch.segments:
+        if not batch.segments or (base_poses and batch.segments[0].trajectory.base_poses is None):
             return None
         self._foreseen = True
         return batch.segments[0]
