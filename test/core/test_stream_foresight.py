@@ -12,10 +12,10 @@ from task_recognition.stream import MotionForeseen, MotionReady, StreamSession
 from task_recognition.trajectory import same_trajectory
 
 
-def _feed(msgs: list[Message], base_lag: int | None = None) -> list[tuple[int, object]]:
+def _feed(msgs: list[Message], base_lag: int | None = None, foresee: bool = True) -> list[tuple[int, object]]:
     """(stamp of the message after which it came, event) for every foreseen and handed-out motion. With
     ``base_lag``, a base pose (the identity) follows each joint message, for the sample ``base_lag`` samples back."""
-    session = StreamSession(PARAMS, SEGMENTATION, "test", use_base_pose=base_lag is not None, foresee=True)
+    session = StreamSession(PARAMS, SEGMENTATION, "test", use_base_pose=base_lag is not None, foresee=foresee)
     out = []
     for k, msg in enumerate(msgs):
         session.joint_state(msg.stamp_ns, msg.names, msg.positions, msg.arrival_s)
@@ -56,13 +56,16 @@ def test_a_sample_late_inside_the_window_makes_the_foreseen_motion_differ_from_t
 
 def test_with_base_poses_a_motion_is_foreseen_only_with_the_base_poses_of_all_its_samples() -> None:
     """use_base_pose: with each base pose right after its joint message, the foreseen motion carries base poses and
-    equals the MotionReady; with the base stream 8 samples (40 ms) behind, the motion handed out waits for its
-    base poses, and none is foreseen without them (its analysis would be thrown away)."""
+    equals the MotionReady; with the base stream 8 samples (40 ms) behind (a mocap chain), the motion handed out
+    waits for its base poses and nothing is foreseen (an analysis without them would be thrown away); that motion
+    is the one of a session without foresight."""
     stream = motion_stream(seed=1)
     (_, foreseen), (_, ready) = _feed(messages(stream), base_lag=0)
     assert isinstance(foreseen, MotionForeseen) and foreseen.trajectory.base_poses is not None
     assert same_trajectory(foreseen.trajectory, ready.segment.trajectory)
     events = [e for _, e in _feed(messages(stream), base_lag=8)]
     (ready,) = motions(events)
+    assert not any(isinstance(e, MotionForeseen) for e in events)
     assert ready.segment.trajectory.base_poses is not None and np.all(ready.segment.trajectory.base_poses[:, 6] == 1.0)
-    assert all(e.trajectory.base_poses is not None for e in events if isinstance(e, MotionForeseen))
+    (_, without), = _feed(messages(stream), base_lag=8, foresee=False)
+    assert same_trajectory(ready.segment.trajectory, without.segment.trajectory) and ready.warnings == without.warnings
