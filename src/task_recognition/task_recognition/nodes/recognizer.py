@@ -231,14 +231,18 @@ class RecognizerNode(Node):
                                {"start_s": event.start_s, "end_s": event.end_s, "samples": event.samples})
             elif isinstance(event, Notice):
                 self._log(event.level, event.key, event.text)
-            elif isinstance(event, MotionForeseen) and self.values["auto_analyze"]:  # its end still held: start now
-                self._workers.foresee(event.trajectory, *self._analysis_options())
+            elif isinstance(event, MotionForeseen) and self.values["auto_analyze"] and not self._backlogged():
+                self._workers.foresee(event.trajectory, *self._analysis_options())  # its end still held: start now
 
     # -------------------------------------------------------------------------------------------- analysis
+    def _backlogged(self) -> bool:
+        """Whether ``max_pending_analyses`` motions wait for the analysis: the next one is refused, none foreseen."""
+        self._pending = [f for f in self._pending if not f.done()]
+        return len(self._pending) >= self.values["max_pending_analyses"]
+
     def _submit(self, motion: MotionReady) -> None:
         """Queue ``motion`` for analysis, unless the analysis process is that far behind (bounded backlog)."""
-        self._pending = [f for f in self._pending if not f.done()]
-        if len(self._pending) >= self.values["max_pending_analyses"]:
+        if self._backlogged():
             segment = motion.segment
             reason = (f"motion {segment.start_s:.3f}-{segment.end_s:.3f} s not analysed: {len(self._pending)} motions "
                       f"already wait for the analysis (max_pending_analyses={self.values['max_pending_analyses']})")
