@@ -395,7 +395,7 @@ def test_recording_that_begins_with_its_motion_is_analysed_with_a_warning_and_sa
     (motion,) = motions(events)
     assert any("no rest seen" in w for w in motion.warnings) and refusals(events) == []
     assert seen == sorted(seen) == [int(t) for t in stream.stamps_ns[stream.onset_index:]]
-    assert sorted(session.joint_names) == sorted(stream.names) and session.repair_warnings() == []
+    assert sorted(session.joint_names) == sorted(stream.names) and session.stats.repair_warnings() == []
 
 
 def test_a_publisher_lagging_the_other_by_more_than_the_reorder_window_is_still_merged() -> None:

@@ -50,7 +50,7 @@ import numpy as np
 
 from .segmentation import MotionSegmenter, Segment, SegmentationParams
 from .stream_events import (Event, MotionForeseen, MotionReady, MotionRefused, Notice, StreamParams, StreamStats,
-                            joint_list)
+                            joint_list, motion_warnings)
 from .stream_foresight import Foresight
 from .stream_intake import StreamIntake
 
@@ -167,19 +167,6 @@ class StreamSession:
     def joint_names(self) -> list[str]:
         """The joint set the stream settled on (columns of the samples), in first-seen order."""
         return list(self.intake.names)
-
-    def repair_warnings(self) -> list[str]:
-        """One line per kind of sample the stream lost or had repaired so far (empty if none)."""
-        stats = self.stats
-        lines = [f"{stats.lost} sample(s) missing from the stamps ({stats.gaps} gap(s))" if stats.lost else "",
-                 f"{stats.late} sample(s) arrived after the reorder window: dropped" if stats.late else "",
-                 f"{stats.incomplete} sample(s) lacked joints: dropped" if stats.incomplete else "",
-                 f"{stats.rejected} message(s) malformed (sizes, duplicated names, non-finite): dropped"
-                 if stats.rejected else "",
-                 f"{stats.duplicates} message(s) repeated joints of a stamp: first values kept"
-                 if stats.duplicates else "",
-                 f"the stream restarted {stats.restarts} time(s) (stamps went back)" if stats.restarts else ""]
-        return [line for line in lines if line]
 
     def take_events(self) -> list[Event]:
         """Events since the last call, in order."""
@@ -320,29 +307,7 @@ class StreamSession:
         if reason:
             return MotionRefused(f"motion {segment.start_s:.3f}-{segment.end_s:.3f} s not analysed: {reason}",
                                  segment.start_s, segment.end_s, segment.n_samples)
-        return MotionReady(segment, self._warnings(segment))
-
-    def _warnings(self, segment: Segment) -> list[str]:
-        warnings = []
-        start, end = segment.start_s, segment.end_s
-        totals: dict[str, int] = {}
-        for stamp_s, kind, count in self._losses:
-            if start <= stamp_s <= end:
-                totals[kind] = totals.get(kind, 0) + count
-        what = {"lost": "missing from the stamps (gaps)", "late": "arrived too late and were dropped",
-                "incomplete": "lacked joints and were dropped"}
-        for kind, count in totals.items():
-            warnings.append(f"{count} sample(s) {what[kind]} during the motion "
-                            f"({count / max(segment.n_samples + count, 1):.1%} of it)")
-        if segment.truncated:
-            warnings.append("the motion outlived the buffer (max_buffer_samples="
-                            f"{self.segmentation.max_buffer_samples}): its beginning was dropped")
-        if segment.end_reason not in ("settled", "buffer"):
-            warnings.append(f"the motion ended by {segment.end_reason.replace('_', ' ')}, before it settled")
-        if not segment.rest_before:
-            warnings.append("no rest seen before the motion: analysed from the first sample received "
-                            "(its start may have been missed)")
-        return warnings
+        return MotionReady(segment, motion_warnings(segment, self._losses, self.segmentation.max_buffer_samples))
 
     def _refuse(self, reason: str, start_s: float, end_s: float, samples: int) -> None:
         self._emit_refused(MotionRefused(reason, start_s, end_s, samples))

@@ -1,10 +1,11 @@
 """What a :class:`~task_recognition.stream.StreamSession` is configured with and hands out: its parameters,
-its counters and its events (a motion to analyse, a refused motion, a notice to log, a motion foreseen)."""
+its counters, the warnings of a motion, and its events (a motion to analyse, a refused motion, a notice to log, a
+motion foreseen)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Sequence
+from typing import Iterable, Sequence
 
 from .config import check_fields
 from .errors import ConfigError
@@ -71,6 +72,44 @@ class StreamStats:
     def missing(self) -> int:
         """Samples the recognizer did not get: lost in gaps or dropped (late, incomplete, rejected)."""
         return self.lost + self.late + self.incomplete + self.rejected
+
+    def repair_warnings(self) -> list[str]:
+        """One line per kind of sample the stream lost or had repaired so far (empty if none)."""
+        lines = [f"{self.lost} sample(s) missing from the stamps ({self.gaps} gap(s))" if self.lost else "",
+                 f"{self.late} sample(s) arrived after the reorder window: dropped" if self.late else "",
+                 f"{self.incomplete} sample(s) lacked joints: dropped" if self.incomplete else "",
+                 f"{self.rejected} message(s) malformed (sizes, duplicated names, non-finite): dropped"
+                 if self.rejected else "",
+                 f"{self.duplicates} message(s) repeated joints of a stamp: first values kept"
+                 if self.duplicates else "",
+                 f"the stream restarted {self.restarts} time(s) (stamps went back)" if self.restarts else ""]
+        return [line for line in lines if line]
+
+
+def motion_warnings(segment: Segment, losses: Iterable[tuple[float, str, int]], max_buffer_samples: int) -> list[str]:
+    """What was lost or repaired during ``segment``, one line each: the stream's ``losses`` ((stamp [s], kind,
+    samples), kind lost / late / incomplete) within it, a beginning dropped from the buffer (of
+    ``max_buffer_samples``), an end that was not a settled rest, a start not seen."""
+    warnings = []
+    start, end = segment.start_s, segment.end_s
+    totals: dict[str, int] = {}
+    for stamp_s, kind, count in losses:
+        if start <= stamp_s <= end:
+            totals[kind] = totals.get(kind, 0) + count
+    what = {"lost": "missing from the stamps (gaps)", "late": "arrived too late and were dropped",
+            "incomplete": "lacked joints and were dropped"}
+    for kind, count in totals.items():
+        warnings.append(f"{count} sample(s) {what[kind]} during the motion "
+                        f"({count / max(segment.n_samples + count, 1):.1%} of it)")
+    if segment.truncated:
+        warnings.append(f"the motion outlived the buffer (max_buffer_samples={max_buffer_samples}): its beginning "
+                        "was dropped")
+    if segment.end_reason not in ("settled", "buffer"):
+        warnings.append(f"the motion ended by {segment.end_reason.replace('_', ' ')}, before it settled")
+    if not segment.rest_before:
+        warnings.append("no rest seen before the motion: analysed from the first sample received "
+                        "(its start may have been missed)")
+    return warnings
 
 
 @dataclass
