@@ -66,6 +66,7 @@ from ..segmentation import SegmentationParams
 from ..stream import MotionForeseen, MotionReady, MotionRefused, Notice, StreamParams, StreamSession
 from .conversions import (OK, WARN, joint_state_fields, no_task, ns_to_stamp, result_caveat, result_flagged,
                           result_to_diagnostics, segment_arrays, status_array)
+from .keyed_log import KeyedLog
 from .markers import result_marker_array
 from .parameters import ParamSpec, declare_parameters, help_text
 from .qos import DURABILITIES, LATCHED_QOS, incompatible_qos_warning, stream_qos
@@ -160,7 +161,7 @@ class RecognizerNode(Node):
             pool_path, count, lambda pids: self.get_logger().info(f"{WORKER_READY} (pid {', '.join(map(str, pids))})"))
         self._publisher = ThreadPoolExecutor(max_workers=count, thread_name_prefix="results")  # wait for the workers
         self._publishing = threading.Lock()  # one result's outputs at a time, and its analysis number
-        self._logged: dict[str, float] = {}
+        self._log = KeyedLog(self.get_logger(), LOG_THROTTLE_S)
         self._pending: list[Future] = []
         self.backlog_refused = self._reported_missing = self.analyses = 0
 
@@ -333,16 +334,6 @@ class RecognizerNode(Node):
             f" ({missing - self._reported_missing} in the last {STATS_PERIOD_S:g} s)" if level == WARN else "")
         self._reported_missing = missing
         self._diagnose(level, "joint_states", message, stats.as_dict())
-
-    def _log(self, level: str, key: str, text: str) -> None:
-        now = time.monotonic()
-        if key and level == "warn" and now - self._logged.get(key, -LOG_THROTTLE_S) < LOG_THROTTLE_S:
-            return
-        self._logged[key] = now
-        if level == "warn":  # rclpy wants one severity per call site
-            self.get_logger().warn(text)
-        else:
-            self.get_logger().info(text)
 
     def close(self) -> None:
         self._publisher.shutdown(wait=False, cancel_futures=True)
