@@ -54,14 +54,10 @@ class NoiseFloor:
     smoothed: bool = False  # the motion was smoothed (its errors are estimates, counted as its noise is)
     noise_weights: np.ndarray | None = None  # (T,) integration weights of the velocity noise (Motion.noise_weights_s)
     round_off: float = 0.0  # what round-off leaves of ∫‖P q̇‖² dt in exact data (ROUND_OFF_FLOOR): the verdict's floor
-    # :meth:`outside_per_sample` of each row space asked for while it lives (a row space is never changed in place;
-    # keyed by identity, weakly: a row space is not kept alive for it)
-    _outside: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary, init=False, repr=False,
-                                                compare=False)
-    # :meth:`complement_noise` of each row space asked for while it lives (the same: the selection's ε, verdict and
-    # significance tests ask for it of the same space several times)
-    _complement: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary, init=False,
-                                                   repr=False, compare=False)
+    # what :meth:`_once` computed of each row space asked for while it lives, by method (a row space is never changed
+    # in place; keyed by identity, weakly: a row space is not kept alive for it)
+    _per_space: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary, init=False, repr=False,
+                                                  compare=False)
 
     @classmethod
     def of(cls, motion: Motion, epsilon: float | None, errors: VelocityErrors | None = None) -> "NoiseFloor":
@@ -80,10 +76,16 @@ class NoiseFloor:
         once per row space: the selection asks for it of the same space several times)."""
         if self.errors is None:
             return np.zeros((0, self.weights.size))
-        known = self._outside.get(space)
-        if known is None:
-            known = self._outside[space] = self._outside_per_sample(space)
-        return known.copy()
+        return self._once(space, self._outside_per_sample).copy()
+
+    def _once(self, space: RowSpace, compute):
+        """``compute(space)``, computed once per row space while it lives (the selection asks for the same quantity of
+        the same space several times: its ε, the verdict and the significance tests)."""
+        known = self._per_space.setdefault(space, {})
+        name = compute.__name__
+        if name not in known:
+            known[name] = compute(space)
+        return known[name]
 
     def _outside_per_sample(self, space: RowSpace) -> np.ndarray:
         """:meth:`outside_per_sample`, computed."""
@@ -112,10 +114,7 @@ class NoiseFloor:
         row space."""
         if space is None or not self.noise_cov.any():
             return self._complement_noise(space)
-        known = self._complement.get(space)
-        if known is None:
-            known = self._complement[space] = self._complement_noise(space)
-        return known
+        return self._once(space, self._complement_noise)
 
     def _complement_noise(self, space: RowSpace | None) -> float:
         """:meth:`complement_noise`, computed."""
