@@ -1,7 +1,8 @@
 """The batched computations behind the analysis's speed give the values of the one-at-a-time ones they replace:
 the Levenberg–Marquardt Jacobian with its shifted points in one call (scipy's 2-point scheme, bit for bit, no point
 evaluated twice),
-the residuals of row spaces added as one batch (bit for bit, also when one of them needs the rank-revealing path), reductions
+the gazed point's residuals in a basis of their own (the norms of the row space with the gaze rows added, to round-off, also where
+its rank-revealing path drops rows), reductions
 downdated along a chain of row spaces (to round-off), and each
 "set without one block" read from the set's one factorisation (to round-off), whose triangular inverse is
 LAPACK's (to round-off)."""
@@ -18,7 +19,8 @@ from task_recognition.reverse_control.factorisation import (
     moments_without_each,
     residuals_from,
 )
-from task_recognition.reverse_control.gaze_point import least_squares_lm
+from task_recognition.reverse_control.gaze_point import GazeRows, least_squares_lm
+from task_recognition.reverse_control.kinematics import PoolKinematics
 from task_recognition.reverse_control.row_space import RowSpace
 
 RNG_SEED = 3
@@ -42,34 +44,46 @@ def test_lm_with_batched_forward_differences_is_scipys_two_point_lm_bit_for_bit(
     assert len(evaluated) == len(set(evaluated)) == batched.nfev + x0.size * batched.njev
 
 
-def _space(rng: np.random.Generator, samples: int, nv: int, regressors: int = 0) -> RowSpace:
-    """A row space of one 2-row Jacobian; with ``regressors`` (0 or 2), a motion that is partly theirs, 0.5 and 1.0
-    times the first and the second (bounds 0.3 and none)."""
-    weights = rng.uniform(0.5, 1.5, samples)
-    velocities = rng.normal(size=(samples, nv))
-    columns = upper = None
-    if regressors:
-        columns, upper = rng.normal(size=(samples, nv, regressors)), np.array([0.3, np.inf])
-        velocities = 0.3 * velocities + columns @ np.array([0.5, 1.0])
-    return RowSpace(velocities, weights, columns, upper).added(rng.normal(size=(samples, 2, nv)))
+def _gaze_kinematics(rng: np.random.Generator, samples: int, nv: int) -> PoolKinematics:
+    """Kinematics of one gaze task ``gaze``: random camera placements (rotations by QR) and Jacobians."""
+    rotations = np.linalg.qr(rng.normal(size=(samples, 3, 3)))[0]
+    return PoolKinematics({}, {}, {}, {"gaze": rotations}, {"gaze": rng.normal(size=(samples, 3))},
+                          {"gaze": rng.normal(size=(samples, 6, nv))})
 
 
-def test_residuals_of_row_spaces_added_as_one_batch_equal_those_added_one_by_one() -> None:
-    """Bit for bit: with independent rows (one batch), when one Jacobian repeats rows already in the basis (the
-    rank-revealing path of that one must not change the others'), and with bounded regressors (one batch of fits,
-    a coefficient at its bound)."""
+def test_gaze_rows_residuals_have_the_norms_of_the_row_space_with_the_gaze_rows_added() -> None:
+    """The Levenberg–Marquardt residual of a gazed point (:class:`GazeRows`, in a basis of its own) has, at every
+    sample, the norm of ``others.added(gaze Jacobian).residual`` weighted by √w (to round-off): for rows independent
+    of ``others``; for rows dependent on them at some samples, both rows or one (the rank-revealing path there); and
+    with bounded regressors (one coefficient held at its bound)."""
     rng = np.random.default_rng(RNG_SEED)
+    samples, nv = 30, 9
     for regressors in (0, 2):
-        base = _space(rng, 30, 7, regressors)
-        independent = [rng.normal(size=(30, 2, 7)) for _ in range(3)]
-        dependent = np.swapaxes(base.basis, 1, 2)[:, :1] @ np.eye(7)  # a row of the basis itself, at every sample
-        for jacobians in (independent, independent + [np.concatenate([dependent, rng.normal(size=(30, 1, 7))], axis=1)]):
-            batched = base.residuals_added_each(np.stack(jacobians))
-            singles = [base.added(j) for j in jacobians]
-            assert np.array_equal(batched, np.array([single.residual for single in singles]))
-        if regressors:  # the fits differ between the Jacobians, the first coefficient held at its bound
-            coefficients = np.array([single.coefficients() for single in singles])
-            assert np.all(coefficients[:, 0] == 0.3) and np.ptp(coefficients[:, 1]) > 0.0
+        weights = rng.uniform(0.5, 1.5, samples)
+        velocities = rng.normal(size=(samples, nv))
+        columns = upper = None
+        if regressors:
+            columns, upper = rng.normal(size=(samples, nv, regressors)), np.array([0.3, np.inf])
+            velocities = 0.3 * velocities + columns @ np.array([0.5, 1.0])
+        others = RowSpace(velocities, weights, columns, upper).added(rng.normal(size=(samples, 2, nv)))
+        kin = _gaze_kinematics(rng, samples, nv)
+        camera = kin.camera_jacobians["gaze"]
+        in_rows = np.swapaxes(others.basis, 1, 2)  # rows of the basis: already explained
+        camera[:3, :3], camera[:3, 3:] = 0.0, rng.normal(size=(3, 3, 2)) @ in_rows[:3]  # samples 0-2: in the basis
+        camera[3:5, :5], camera[3:5, 5] = 0.0, rng.normal(size=(2, nv))  # samples 3-4: one new direction (ω_z)
+        ahead = np.array([[0.1, -0.2, 1.5], [0.3, 0.1, 2.5]])  # in the first camera frame [m]
+        points = kin.camera_positions["gaze"][0] + ahead @ kin.camera_rotations["gaze"][0].T
+        left = GazeRows(kin, "gaze", others).residuals(points).reshape(len(points), samples, -1)
+        for point, mine in zip(points, left):
+            added = others.added(kin.gaze_jacobian("gaze", point))
+            expected = weights * np.sum(added.residual**2, axis=1)
+            np.testing.assert_allclose(np.sum(mine**2, axis=1), expected, rtol=1e-9, atol=1e-12 * expected.max())
+            assert added.basis.shape[2] == others.basis.shape[2] + 2  # (the eigen path's zero directions included)
+            # samples 0-2: the gaze rows add nothing, the motion left is that of ``others`` (with the new fit's c)
+            unchanged = others.columns[:3, :, 0] - others.columns[:3, :, 1:] @ added.coefficients()
+            np.testing.assert_allclose(np.sum(mine[:3] ** 2, axis=1), weights[:3] * np.sum(unchanged**2, axis=1), rtol=1e-9)
+        if regressors:
+            assert added.coefficients()[0] == 0.3
 
 
 def test_reductions_downdated_along_a_chain_equal_those_computed_from_the_basis() -> None:

@@ -15,9 +15,9 @@ import numpy as np
 from scipy.optimize import OptimizeResult, leastsq, minimize_scalar
 
 from ..motion import Motion
-from ..tasks.gaze_task import MIN_DEPTH
+from ..tasks.gaze_task import MIN_DEPTH, twist_jacobian
 from .kinematics import PoolKinematics
-from .row_space import RowSpace
+from .row_space import RANK_TOLERANCE, RowSpace, regularised_residuals
 
 START_DEPTHS_M = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)  # starting points on the last optical axis [m]
 STRAIGHT_PATH = 1e-6  # an image path this far off its straight line (share of its motion) is straight
@@ -199,11 +199,90 @@ DIVERGED_DEPTH_M = 100.0 * START_DEPTHS_M[-1]
 
 
 def _row_space_residuals(kin: PoolKinematics, name: str, others: RowSpace) -> Callable[[np.ndarray], np.ndarray]:
-    """Points (B, 3) gazed at by ``name`` -> the weighted residuals (B, T nv) of ``others`` plus its gaze rows."""
-    sqrt_w = np.sqrt(others.weights)[:, None]
+    """Points (B, 3) gazed at by ``name`` -> the weighted residuals (B, T (6 + c)) of ``others`` plus its gaze rows
+    (:class:`GazeRows`)."""
+    return GazeRows(kin, name, others).residuals
 
-    def residuals(points: np.ndarray) -> np.ndarray:
-        left = others.residuals_added_each(kin.gaze_jacobian(name, points))  # (B, T, nv)
-        return (left * sqrt_w).reshape(points.shape[0], -1)
 
-    return residuals
+class GazeRows:
+    """The row space ``others`` with the two rows of gaze task ``name`` added, as a function of the gazed point:
+    the motion it leaves, P (q̇ − D c) at every sample (eq. 4, with the bounded fit of the regressors D), in
+    coordinates that do not depend on the point, for Levenberg–Marquardt (:func:`refine_gaze_point`).
+
+    The gaze rows are A = L(p) C, C the camera's Jacobian (6 × nv) and L(p) the twist part of the gaze Jacobian
+    (2 × 6, :func:`~task_recognition.tasks.gaze_task.twist_jacobian`). So the directions they add to ``others``
+    (projector P) lie in the span of K = P Cᵀ, whatever the point, and the columns X = P [q̇ D] of ``others`` in
+    that of [K X]. One QR factorisation per sample, [K X] = [U Z] [[R, Y], [0, F]], made once per refinement,
+    leaves a 6 × 2 problem per point: W = P Aᵀ = U (R Lᵀ), whose orthonormal directions U [q₁ q₂] come from
+    Gram–Schmidt (twice) on R Lᵀ, and the columns left, [Y − q₁q₁ᵀY − q₂q₂ᵀY; F] in the basis [U Z] — an
+    orthonormal basis, so the norms and the fit of the regressors are those of :meth:`RowSpace.added` (to
+    round-off), at ~1/30 of its cost per point, and the residual has 6 + c entries per sample instead of nv.
+
+    A point whose rows are not independent of ``others`` at every sample (the test of
+    :func:`.row_space.new_directions`: a squared pivot at most :data:`.row_space.RANK_TOLERANCE` times ‖A‖²)
+    takes :meth:`RowSpace.added`'s rank-revealing path, its residual written in the same basis."""
+
+    def __init__(self, kin: PoolKinematics, name: str, others: RowSpace) -> None:
+        self.kin, self.name, self.others = kin, name, others
+        camera = kin.camera_jacobians[name]  # (T, 6, nv), locked joints' columns zeroed
+        k = np.swapaxes(camera, 1, 2)  # (T, nv, 6)
+        if others.basis.shape[2]:
+            basis_t = np.swapaxes(others.basis, 1, 2)
+            for _ in range(2):  # as new_directions: twice is enough (Kahan–Parlett)
+                k = k - others.basis @ (basis_t @ k)
+        self._basis, r = np.linalg.qr(np.concatenate([k, others.columns], axis=2))  # (T, nv, 6+c), (T, 6+c, 6+c)
+        self._r, self._y, self._f = r[:, :6, :6], r[:, :6, 6:], r[:, 6:, 6:]
+        self._camera_gram = camera @ np.swapaxes(camera, 1, 2)  # C Cᵀ (T, 6, 6): ‖A‖² = tr L C Cᵀ Lᵀ
+        self._sqrt_w = np.sqrt(others.weights)[:, None]
+
+    def residuals(self, points: np.ndarray) -> np.ndarray:
+        """Points (B, 3) [m] -> √w_t P (q̇_t − D_t c) in the basis [U Z], flattened (B, T (6 + c))."""
+        p_c = self.kin.camera_points(self.name, points)
+        p_c[..., 2] = np.maximum(p_c[..., 2], MIN_DEPTH)
+        twist = twist_jacobian(p_c)  # (B, T, 2, 6)
+        s = self._r @ np.swapaxes(twist, -2, -1)  # (B, T, 6, 2): Uᵀ W
+        floor = RANK_TOLERANCE * np.maximum(np.sum((twist @ self._camera_gram) * twist, axis=(-2, -1)), 1e-300)
+        directions = _directions(s, floor)  # (B, T, 6, 2)
+        y = self._y[None] - directions @ (np.swapaxes(directions, -2, -1) @ self._y[None])  # (B, T, 6, c)
+        columns = np.concatenate([y, np.broadcast_to(self._f, y.shape[:2] + self._f.shape[1:])], axis=-2)
+        return (self._left(columns) * self._sqrt_w).reshape(points.shape[0], -1)
+
+    def _left(self, columns: np.ndarray) -> np.ndarray:
+        """The motion left, x − X_D c (B, T, k), of the columns [x X_D] (B, T, k, 1+m) in an orthonormal basis,
+        with c the bounded fit of :meth:`RowSpace.coefficients` (m = 0: x)."""
+        if columns.shape[-1] == 1:
+            return columns[..., 0]
+        flat = columns.reshape(columns.shape[0], -1, columns.shape[-1])  # (B, T k, 1+m)
+        weighted = (columns * self.others.weights[:, None, None]).reshape(flat.shape)
+        moments = np.swapaxes(weighted, 1, 2) @ flat  # Σ_t w_t Xᵀ X (B, 1+m, 1+m)
+        coefficients = regularised_residuals(moments, self.others.upper)[1]  # (B, m)
+        return columns[..., 0] - (columns[..., 1:] @ coefficients[:, None, :, None])[..., 0]
+
+
+def _directions(s: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """Orthonormal directions (..., T, 6, 2) of the span of the two columns of ``s`` (..., T, 6, 2) that
+    :func:`.row_space.new_directions` keeps, a zero column for each it drops: both where the Cholesky pivots of
+    sᵀs are above ``floor`` (..., T) at every sample (Gram–Schmidt twice); otherwise, at each sample, the
+    eigenvectors of sᵀs whose eigenvalues are above ``floor`` (the rank-revealing path)."""
+    first, second = s[..., 0], s[..., 1]
+    gram = np.swapaxes(s, -2, -1) @ s  # (..., T, 2, 2)
+    a, b, c = gram[..., 0, 0], gram[..., 0, 1], gram[..., 1, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q1 = first / np.sqrt(a)[..., None]
+        for _ in range(2):
+            second = second - q1 * np.sum(q1 * second, axis=-1, keepdims=True)
+        pivot2 = np.sum(second**2, axis=-1)
+        q2 = second / np.sqrt(pivot2)[..., None]
+    both = np.stack([q1, q2], axis=-1)
+    independent = np.all((a > floor) & (pivot2 > floor), axis=-1)  # (...,): the Cholesky path
+    if independent.all():
+        return both
+    mean, gap = 0.5 * (a + c), np.hypot(0.5 * (a - c), b)
+    high, low = mean + gap, np.maximum(mean - gap, 0.0)  # eigenvalues of sᵀs
+    v = np.where((a >= c)[..., None], np.stack([high - c, b], axis=-1), np.stack([b, high - a], axis=-1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+        one = (s @ v[..., None]) / np.sqrt(high)[..., None, None]  # (..., T, 6, 1): the eigenvector kept
+    one = np.concatenate([one, np.zeros_like(one)], axis=-1)
+    kept = np.where((low > floor)[..., None, None], both, np.where((high > floor)[..., None, None], one, 0.0))
+    return np.where(independent[..., None, None, None], both, kept)

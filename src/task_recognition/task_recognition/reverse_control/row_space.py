@@ -209,23 +209,6 @@ class RowSpace:
         directions = new_directions(self.basis, jacobian, independent_only=True)
         return None if directions is None else self._extended(directions)
 
-    def residuals_added_each(self, jacobians: np.ndarray) -> np.ndarray:
-        """``[self.added(j).residual for j in jacobians]`` (B, T, nv) for Jacobians (B, T, k, nv), with the same
-        values, without building the row spaces (the gazed-point fit's residuals:
-        :func:`.gaze_point._row_space_residuals`). The Gram–Schmidt steps of all of them run as one batch (the basis
-        broadcast along them) when every one takes the independent-rows path, else one by one (the rank-revealing
-        path of one must not change the others'); the new columns, their moments and the bounded fits of all of
-        them are batches too, each element computed as :meth:`_extended` and :meth:`_fit` compute it alone."""
-        directions = new_directions(self.basis, jacobians, independent_only=True)  # (B, T, nv, k)
-        if directions is None:
-            return np.array([self.added(j).residual for j in jacobians])
-        columns = _projected_out(self.columns, directions)[1]
-        if columns.shape[3] == 1:
-            return columns[..., 0]
-        moments = np.array([weighted_moments(self.weights, c, c) for c in columns])
-        coefficients = regularised_residuals(moments, self.upper)[1]
-        return np.array([c[:, :, 0] - c[:, :, 1:] @ x for c, x in zip(columns, coefficients)])
-
     def _extended(self, directions: np.ndarray) -> "RowSpace":
         """A new row space with the orthonormal ``directions`` (T, nv, k), orthogonal to the basis, added."""
         out = RowSpace.__new__(RowSpace)
@@ -239,8 +222,8 @@ class RowSpace:
 
 
 def _projected_out(columns: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The coordinates Dᵀ x (..., T, k, 1+m) of ``columns`` (T, nv, 1+m) on the orthonormal ``directions`` D
-    (..., T, nv, k), and the columns with them projected out (..., T, nv, 1+m): for each leading index of D."""
+    """The coordinates Dᵀ x (T, k, 1+m) of ``columns`` (T, nv, 1+m) on the orthonormal ``directions`` D (T, nv, k),
+    and the columns with them projected out (T, nv, 1+m)."""
     coords = np.swapaxes(directions, -2, -1) @ columns
     return coords, columns - directions @ coords
 

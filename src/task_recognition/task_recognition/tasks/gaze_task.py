@@ -36,8 +36,15 @@ def image_jacobian(p_c: np.ndarray, camera_jacobian: np.ndarray) -> np.ndarray:
     """J = L(p_c) [-I, [p_c]ₓ] J_c for a batch: p_c (..., T, 3) [m], J_c (T, 6, nv) LOCAL -> (..., T, 2, nv) (for
     each leading index of p_c: the same values as one at a time).
 
-    The depths must be positive (callers check); this is the one implementation of the gaze Jacobian.
+    The depths must be positive (callers check); this is the one implementation of the gaze Jacobian (its twist
+    part is :func:`twist_jacobian`).
     """
+    return twist_jacobian(p_c) @ camera_jacobian
+
+
+def twist_jacobian(p_c: np.ndarray) -> np.ndarray:
+    """∂s/∂[v; ω] = L(p_c) [-I, [p_c]ₓ] (..., T, 2, 6): the image point's velocity per camera twist (LOCAL), for
+    points p_c (..., T, 3) [m] in the camera frame with positive depths."""
     x, y, z = p_c[..., 0], p_c[..., 1], p_c[..., 2]
     inv_z = 1.0 / z
     # rows of L [-I, [p]x]: ∂s/∂v = L·(-I) and ∂s/∂ω = L·[p]x, written out per component
@@ -52,7 +59,7 @@ def image_jacobian(p_c: np.ndarray, camera_jacobian: np.ndarray) -> np.ndarray:
     jac_twist[..., 1, 3] = 1.0 + y**2 * inv_z**2
     jac_twist[..., 1, 4] = -x * y * inv_z**2
     jac_twist[..., 1, 5] = -x * inv_z
-    return jac_twist @ camera_jacobian
+    return jac_twist
 
 
 class GazeTask(Task):
