@@ -21,7 +21,7 @@ from task_recognition.reverse_control.factorisation import (
 )
 from task_recognition.reverse_control.gaze_point import GazeRows, least_squares_lm
 from task_recognition.reverse_control.kinematics import PoolKinematics
-from task_recognition.reverse_control.row_space import RowSpace
+from task_recognition.reverse_control.row_space import RowSpace, regularised_residuals, regularised_residuals_near
 
 RNG_SEED = 3
 
@@ -84,6 +84,30 @@ def test_gaze_rows_residuals_have_the_norms_of_the_row_space_with_the_gaze_rows_
             np.testing.assert_allclose(np.sum(mine[:3] ** 2, axis=1), weights[:3] * np.sum(unchanged**2, axis=1), rtol=1e-9)
         if regressors:
             assert added.coefficients()[0] == 0.3
+
+
+def test_bounded_fit_from_a_nearby_active_set_is_the_enumerations() -> None:
+    """The bounded fit tried first on the active set of a nearby minimiser gives the enumeration's minimiser and value
+    (to round-off) whatever that set is: the minimiser's own (certified by its optimality conditions), a wrong one
+    (enumerated then), and moments whose regressor block is singular (enumerated: no unique minimiser)."""
+    rng = np.random.default_rng(RNG_SEED)
+    upper = np.array([0.3, np.inf, 1.0, np.inf])
+    d = rng.normal(size=(60, 4))
+    moments = []
+    for truth in ([0.5, -1.0, 0.4, 2.0], [0.1, 0.2, 2.0, -0.5], [0.0, 0.0, 0.0, 0.0], [0.2, 0.5, 0.5, 1.0]):
+        x = np.column_stack([d @ np.array(truth) + 0.1 * rng.normal(size=60), d])
+        moments.append(x.T @ x)
+    moments = np.array(moments)
+    values, coefficients = regularised_residuals(moments, upper)
+    assert np.any(coefficients == 0.3) and np.any(coefficients == 0.0) and np.any((coefficients > 0) & (coefficients < 0.3))
+    for near in (coefficients[0], coefficients[1], np.zeros(4), np.array([0.3, 1.0, 1.0, 5.0])):
+        near_values, near_coefficients = regularised_residuals_near(moments, upper, near)
+        np.testing.assert_allclose(near_values, values, rtol=1e-10)
+        np.testing.assert_allclose(near_coefficients, coefficients, rtol=1e-9, atol=1e-12)
+    singular = moments.copy()
+    singular[:, :, 4] = singular[:, 4, :] = 0.0  # a regressor that is zero along the motion
+    np.testing.assert_array_equal(regularised_residuals_near(singular, upper, coefficients[0])[1],
+                                  regularised_residuals(singular, upper)[1])
 
 
 def test_reductions_downdated_along_a_chain_equal_those_computed_from_the_basis() -> None:

@@ -17,7 +17,7 @@ from scipy.optimize import OptimizeResult, leastsq, minimize_scalar
 from ..motion import Motion
 from ..tasks.gaze_task import MIN_DEPTH, twist_jacobian
 from .kinematics import PoolKinematics
-from .row_space import RANK_TOLERANCE, RowSpace, regularised_residuals
+from .row_space import RANK_TOLERANCE, RowSpace, regularised_residuals, regularised_residuals_near
 
 START_DEPTHS_M = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)  # starting points on the last optical axis [m]
 STRAIGHT_PATH = 1e-6  # an image path this far off its straight line (share of its motion) is straight
@@ -234,55 +234,65 @@ class GazeRows:
         self._r, self._y, self._f = r[:, :6, :6], r[:, :6, 6:], r[:, 6:, 6:]
         self._camera_gram = camera @ np.swapaxes(camera, 1, 2)  # C Cᵀ (T, 6, 6): ‖A‖² = tr L C Cᵀ Lᵀ
         self._sqrt_w = np.sqrt(others.weights)[:, None]
+        self._near: np.ndarray | None = None  # the last fit's coefficients (:meth:`_fit`)
+        self._on_z = np.einsum("t,tki,tkj->ij", others.weights, self._f, self._f)  # Σ_t w_t Fᵀ F
 
     def residuals(self, points: np.ndarray) -> np.ndarray:
         """Points (B, 3) [m] -> √w_t P (q̇_t − D_t c) in the basis [U Z], flattened (B, T (6 + c))."""
         p_c = self.kin.camera_points(self.name, points)
         p_c[..., 2] = np.maximum(p_c[..., 2], MIN_DEPTH)
         twist = twist_jacobian(p_c)  # (B, T, 2, 6)
-        s = self._r @ np.swapaxes(twist, -2, -1)  # (B, T, 6, 2): Uᵀ W
-        floor = RANK_TOLERANCE * np.maximum(np.sum((twist @ self._camera_gram) * twist, axis=(-2, -1)), 1e-300)
-        directions = _directions(s, floor)  # (B, T, 6, 2)
-        y = self._y[None] - directions @ (np.swapaxes(directions, -2, -1) @ self._y[None])  # (B, T, 6, c)
-        columns = np.concatenate([y, np.broadcast_to(self._f, y.shape[:2] + self._f.shape[1:])], axis=-2)
-        return (self._left(columns) * self._sqrt_w).reshape(points.shape[0], -1)
+        s = np.einsum("tij,btkj->btki", self._r, twist)  # (B, T, 2, 6): the columns of Uᵀ W = R Lᵀ
+        scale = np.einsum("btki,tij,btkj->bt", twist, self._camera_gram, twist)  # ‖A‖²_F
+        first, second = _directions(s[:, :, 0], s[:, :, 1], RANK_TOLERANCE * np.maximum(scale, 1e-300))
+        y = self._y  # (T, 6, c): the columns on U, then without the new directions
+        y = y - first[..., None] * np.einsum("bti,tic->btc", first, y)[..., None, :]
+        y = y - second[..., None] * np.einsum("bti,btic->btc", second, y)[..., None, :]  # (B, T, 6, c)
+        coefficients = self._fit(y)  # (B, m)
+        if coefficients.shape[1]:
+            on_u = y[..., 0] - (y[..., 1:] @ coefficients[:, None, :, None])[..., 0]
+            on_z = self._f[None, :, :, 0] - np.einsum("tij,bj->bti", self._f[:, :, 1:], coefficients)
+        else:
+            on_u, on_z = y[..., 0], np.broadcast_to(self._f[None, :, :, 0], y.shape[:2] + (1,))
+        return (np.concatenate([on_u, on_z], axis=2) * self._sqrt_w).reshape(points.shape[0], -1)
 
-    def _left(self, columns: np.ndarray) -> np.ndarray:
-        """The motion left, x − X_D c (B, T, k), of the columns [x X_D] (B, T, k, 1+m) in an orthonormal basis,
-        with c the bounded fit of :meth:`RowSpace.coefficients` (m = 0: x)."""
-        if columns.shape[-1] == 1:
-            return columns[..., 0]
-        flat = columns.reshape(columns.shape[0], -1, columns.shape[-1])  # (B, T k, 1+m)
-        weighted = (columns * self.others.weights[:, None, None]).reshape(flat.shape)
-        moments = np.swapaxes(weighted, 1, 2) @ flat  # Σ_t w_t Xᵀ X (B, 1+m, 1+m)
-        coefficients = regularised_residuals(moments, self.others.upper)[1]  # (B, m)
-        return columns[..., 0] - (columns[..., 1:] @ coefficients[:, None, :, None])[..., 0]
+    def _fit(self, y: np.ndarray) -> np.ndarray:
+        """The bounded fit c (B, m) of :meth:`RowSpace.coefficients` for the columns whose coordinates on U are ``y``
+        (B, T, 6, 1+m) and on Z the point's own F (:meth:`__init__`)."""
+        if y.shape[-1] == 1:
+            return np.zeros((y.shape[0], 0))
+        flat = y.reshape(y.shape[0], -1, y.shape[-1])  # (B, T 6, 1+m)
+        weighted = (y * self.others.weights[:, None, None]).reshape(flat.shape)
+        moments = np.swapaxes(weighted, 1, 2) @ flat + self._on_z  # Σ_t w_t Xᵀ X (B, 1+m, 1+m)
+        if self._near is None:
+            coefficients = regularised_residuals(moments, self.others.upper)[1]
+        else:
+            coefficients = regularised_residuals_near(moments, self.others.upper, self._near)[1]
+        self._near = coefficients[0]  # (the steps of one refinement are near one another)
+        return coefficients
 
 
-def _directions(s: np.ndarray, floor: np.ndarray) -> np.ndarray:
-    """Orthonormal directions (..., T, 6, 2) of the span of the two columns of ``s`` (..., T, 6, 2) that
-    :func:`.row_space.new_directions` keeps, a zero column for each it drops: both where the Cholesky pivots of
-    sᵀs are above ``floor`` (..., T) at every sample (Gram–Schmidt twice); otherwise, at each sample, the
-    eigenvectors of sᵀs whose eigenvalues are above ``floor`` (the rank-revealing path)."""
-    first, second = s[..., 0], s[..., 1]
-    gram = np.swapaxes(s, -2, -1) @ s  # (..., T, 2, 2)
-    a, b, c = gram[..., 0, 0], gram[..., 0, 1], gram[..., 1, 1]
+def _directions(first: np.ndarray, second: np.ndarray, floor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal directions (..., T, 6) each of the span of ``first`` and ``second`` (..., T, 6) that
+    :func:`.row_space.new_directions` keeps, zero for each it drops: both where the Cholesky pivots of their Gram
+    matrix are above ``floor`` (..., T) at every sample (Gram–Schmidt twice); otherwise, at each sample, the
+    eigenvectors of the Gram matrix whose eigenvalues are above ``floor`` (the rank-revealing path)."""
+    a, b, c = np.sum(first * first, axis=-1), np.sum(first * second, axis=-1), np.sum(second * second, axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
         q1 = first / np.sqrt(a)[..., None]
+        rest = second
         for _ in range(2):
-            second = second - q1 * np.sum(q1 * second, axis=-1, keepdims=True)
-        pivot2 = np.sum(second**2, axis=-1)
-        q2 = second / np.sqrt(pivot2)[..., None]
-    both = np.stack([q1, q2], axis=-1)
+            rest = rest - q1 * np.sum(q1 * rest, axis=-1, keepdims=True)
+        pivot2 = np.sum(rest**2, axis=-1)
+        q2 = rest / np.sqrt(pivot2)[..., None]
     independent = np.all((a > floor) & (pivot2 > floor), axis=-1)  # (...,): the Cholesky path
     if independent.all():
-        return both
+        return q1, q2
     mean, gap = 0.5 * (a + c), np.hypot(0.5 * (a - c), b)
-    high, low = mean + gap, np.maximum(mean - gap, 0.0)  # eigenvalues of sᵀs
-    v = np.where((a >= c)[..., None], np.stack([high - c, b], axis=-1), np.stack([b, high - a], axis=-1))
+    high, low = mean + gap, np.maximum(mean - gap, 0.0)  # eigenvalues of the Gram matrix
+    v1, v2 = np.where(a >= c, high - c, b), np.where(a >= c, b, high - a)  # the eigenvector of ``high``
     with np.errstate(divide="ignore", invalid="ignore"):
-        v = v / np.linalg.norm(v, axis=-1, keepdims=True)
-        one = (s @ v[..., None]) / np.sqrt(high)[..., None, None]  # (..., T, 6, 1): the eigenvector kept
-    one = np.concatenate([one, np.zeros_like(one)], axis=-1)
-    kept = np.where((low > floor)[..., None, None], both, np.where((high > floor)[..., None, None], one, 0.0))
-    return np.where(independent[..., None, None, None], both, kept)
+        one = (first * v1[..., None] + second * v2[..., None]) / (np.hypot(v1, v2) * np.sqrt(high))[..., None]
+    both = (low > floor)[..., None] | independent[..., None, None]
+    q1 = np.where(both, q1, np.where((high > floor)[..., None], one, 0.0))
+    return q1, np.where(both, q2, 0.0)

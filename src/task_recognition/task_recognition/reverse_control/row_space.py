@@ -69,6 +69,37 @@ def regularised_residuals(moments: np.ndarray, upper: np.ndarray | None = None) 
     return np.maximum(values[np.arange(n), best], 0.0), coef[np.arange(n), best]
 
 
+def regularised_residuals_near(moments: np.ndarray, upper: np.ndarray | None, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`regularised_residuals`, each minimiser first sought on the active set of ``near`` (m,), a minimiser
+    of similar moments: its unknowns at 0 or at their upper bound held there, the others solved for. Where the
+    regressors' block of the moments is positive definite (its Cholesky factor exists), the problem is strictly
+    convex, so a point that satisfies the Karush–Kuhn–Tucker conditions there (free unknowns within their bounds,
+    the gradient pointing out of the box at the bound ones) is the minimiser the enumeration finds, to round-off;
+    the moments where it does not are enumerated. For a sequence of fits whose active set rarely changes (the
+    Levenberg–Marquardt steps of a gazed point, :class:`.gaze_point.GazeRows`): one solve instead of 3^m."""
+    moments = np.asarray(moments, dtype=float)
+    m = moments.shape[1] - 1
+    b, c = moments[:, 1:, 0], moments[:, 1:, 1:]
+    top = np.broadcast_to(np.inf if upper is None else np.asarray(upper, dtype=float), (m,))
+    at_zero, at_top = near == 0.0, np.isfinite(top) & (near == top) & (top != 0.0)
+    free = ~(at_zero | at_top)
+    coefficients = np.broadcast_to(np.where(at_top, top, 0.0), b.shape).copy()
+    try:
+        np.linalg.cholesky(c)  # strictly convex (or LinAlgError)
+        if free.any():
+            rhs = b[:, free] - c[:, free][:, :, ~free] @ coefficients[0, ~free]
+            coefficients[:, free] = np.linalg.solve(c[:, free][:, :, free], rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        return regularised_residuals(moments, upper)
+    gradient = (c @ coefficients[..., None])[..., 0] - b  # ½ ∂/∂c of the residual
+    inside = free & (coefficients >= 0.0) & (coefficients <= top)
+    optimal = np.all(inside | (at_zero & (gradient >= 0.0)) | (at_top & (gradient <= 0.0)), axis=1)
+    values = moments[:, 0, 0] - 2.0 * np.sum(coefficients * b, axis=1) + np.sum((coefficients[:, None, :] @ c)[:, 0] * coefficients, axis=1)
+    if not optimal.all():
+        values[~optimal], coefficients[~optimal] = regularised_residuals(moments[~optimal], upper)
+    return np.maximum(values, 0.0), coefficients
+
+
 @dataclass(frozen=True)
 class _ActiveSets:
     """The active sets of :func:`regularised_residuals`, in a fixed order (S sets of m unknowns)."""
