@@ -159,7 +159,7 @@ def refine_gaze_point(
     (Levenberg–Marquardt from ``start``). ``current`` is that row space with the gaze rows at ``start``; the
     refined point is returned only if it stays in front of the camera and at least halves the residual.
     """
-    residuals = _row_space_residuals(kin, name, others)
+    residuals = GazeRows(kin, name, others).residuals
     sol = least_squares_lm(residuals, start, xtol=1e-10, ftol=1e-12, max_nfev=60)
     if kin.camera_points(name, sol.x)[:, 2].min() > MIN_DEPTH and 2.0 * sol.cost < current.residual_norm():
         return sol.x
@@ -174,7 +174,7 @@ def refine_gaze_point_on_axis(kin: PoolKinematics, name: str, start: np.ndarray,
     refinement from the image-path estimate stops in a local minimum (pink+limits, seed 2, motion 037: 5·10⁻⁷ of
     the motion there, 3·10⁻¹⁵ at the true point, which, as every converged gaze task's, lies on the last optical
     axis)."""
-    residuals = _row_space_residuals(kin, name, others)
+    residuals = GazeRows(kin, name, others).residuals
     rot_end, pos_end = kin.camera_rotations[name][-1], kin.camera_positions[name][-1]
     starts = np.array([start] + [pos_end + depth * rot_end[:, 2] for depth in START_DEPTHS_M])
     costs = np.sum(residuals(starts) ** 2, axis=1)
@@ -198,12 +198,6 @@ def diverged(kin: PoolKinematics, name: str, point: np.ndarray) -> bool:
 DIVERGED_DEPTH_M = 100.0 * START_DEPTHS_M[-1]
 
 
-def _row_space_residuals(kin: PoolKinematics, name: str, others: RowSpace) -> Callable[[np.ndarray], np.ndarray]:
-    """Points (B, 3) gazed at by ``name`` -> the weighted residuals (B, T (6 + c)) of ``others`` plus its gaze rows
-    (:class:`GazeRows`)."""
-    return GazeRows(kin, name, others).residuals
-
-
 class GazeRows:
     """The row space ``others`` with the two rows of gaze task ``name`` added, as a function of the gazed point:
     the motion it leaves, P (q̇ − D c) at every sample (eq. 4, with the bounded fit of the regressors D), in
@@ -216,11 +210,12 @@ class GazeRows:
     leaves a 6 × 2 problem per point: W = P Aᵀ = U (R Lᵀ), whose orthonormal directions U [q₁ q₂] come from
     Gram–Schmidt (twice) on R Lᵀ, and the columns left, [Y − q₁q₁ᵀY − q₂q₂ᵀY; F] in the basis [U Z] — an
     orthonormal basis, so the norms and the fit of the regressors are those of :meth:`RowSpace.added` (to
-    round-off), at ~1/30 of its cost per point, and the residual has 6 + c entries per sample instead of nv.
+    round-off), and the residual has 6 + c entries per sample instead of nv (physics nominal: 3–5× less CPU per
+    evaluation than the row space's Gram–Schmidt of the gaze rows against the whole basis).
 
-    A point whose rows are not independent of ``others`` at every sample (the test of
-    :func:`.row_space.new_directions`: a squared pivot at most :data:`.row_space.RANK_TOLERANCE` times ‖A‖²)
-    takes :meth:`RowSpace.added`'s rank-revealing path, its residual written in the same basis."""
+    Where the rows are not independent of ``others`` at every sample (the test of
+    :func:`.row_space.new_directions`: a squared Cholesky pivot at most :data:`.row_space.RANK_TOLERANCE` times
+    ‖A‖²), the directions are those of its rank-revealing path, sample by sample (:func:`_directions`)."""
 
     def __init__(self, kin: PoolKinematics, name: str, others: RowSpace) -> None:
         self.kin, self.name, self.others = kin, name, others
