@@ -15,9 +15,9 @@ import numpy as np
 from scipy.optimize import OptimizeResult, leastsq, minimize_scalar
 
 from ..motion import Motion
-from ..tasks.gaze_task import MIN_DEPTH, twist_jacobian
+from ..tasks.gaze_task import MIN_DEPTH
 from .kinematics import PoolKinematics
-from .row_space import RANK_TOLERANCE, RowSpace, regularised_residuals, regularised_residuals_near
+from .row_space import RANK_TOLERANCE, RowSpace, projected_off, regularised_residuals, regularised_residuals_near
 
 START_DEPTHS_M = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)  # starting points on the last optical axis [m]
 STRAIGHT_PATH = 1e-6  # an image path this far off its straight line (share of its motion) is straight
@@ -220,11 +220,7 @@ class GazeRows:
     def __init__(self, kin: PoolKinematics, name: str, others: RowSpace) -> None:
         self.kin, self.name, self.others = kin, name, others
         camera = kin.camera_jacobians[name]  # (T, 6, nv), locked joints' columns zeroed
-        k = np.swapaxes(camera, 1, 2)  # (T, nv, 6)
-        if others.basis.shape[2]:
-            basis_t = np.swapaxes(others.basis, 1, 2)
-            for _ in range(2):  # as new_directions: twice is enough (Kahan–Parlett)
-                k = k - others.basis @ (basis_t @ k)
+        k = projected_off(others.basis, np.swapaxes(camera, 1, 2))  # K = P Cᵀ (T, nv, 6), as new_directions does
         self._basis, r = np.linalg.qr(np.concatenate([k, others.columns], axis=2))  # (T, nv, 6+c), (T, 6+c, 6+c)
         self._r, self._y, self._f = r[:, :6, :6], r[:, :6, 6:], r[:, 6:, 6:]
         self._camera_gram = camera @ np.swapaxes(camera, 1, 2)  # C Cᵀ (T, 6, 6): ‖A‖² = tr L C Cᵀ Lᵀ
@@ -234,9 +230,7 @@ class GazeRows:
 
     def residuals(self, points: np.ndarray) -> np.ndarray:
         """Points (B, 3) [m] -> √w_t P (q̇_t − D_t c) in the basis [U Z], flattened (B, T (6 + c))."""
-        p_c = self.kin.camera_points(self.name, points)
-        p_c[..., 2] = np.maximum(p_c[..., 2], MIN_DEPTH)
-        twist = twist_jacobian(p_c)  # (B, T, 2, 6)
+        twist = self.kin.gaze_twist(self.name, points)  # (B, T, 2, 6)
         s = np.einsum("tij,btkj->btki", self._r, twist)  # (B, T, 2, 6): the columns of Uᵀ W = R Lᵀ
         scale = np.einsum("btki,tij,btkj->bt", twist, self._camera_gram, twist)  # ‖A‖²_F
         first, second = _directions(s[:, :, 0], s[:, :, 1], RANK_TOLERANCE * np.maximum(scale, 1e-300))

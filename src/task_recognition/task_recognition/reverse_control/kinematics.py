@@ -13,7 +13,7 @@ from ..motion import Motion
 from ..pool import TaskPool
 from ..robot import RobotModel
 from ..tasks import ComTask, GazeTask, OrientationTask, PlacementTask, PositionTask, RelativePlacementTask, Task
-from ..tasks.gaze_task import MIN_DEPTH, image_jacobian
+from ..tasks.gaze_task import MIN_DEPTH, image_jacobian, twist_jacobian
 
 
 @dataclass
@@ -57,9 +57,17 @@ class PoolKinematics:
     def gaze_jacobian(self, name: str, point: np.ndarray) -> np.ndarray:
         """Jacobian (T, 2, nv) of gaze task ``name`` when it gazes at world point ``point`` (3,) [m]; for points
         (B, 3), each of theirs (B, T, 2, nv), with the same values as one at a time."""
+        return image_jacobian(self._gazed(name, point), self.camera_jacobians[name])
+
+    def gaze_twist(self, name: str, point: np.ndarray) -> np.ndarray:
+        """The twist part L(p_c) [-I, [p_c]ₓ] (T, 2, 6) of :meth:`gaze_jacobian`; for points (B, 3), (B, T, 2, 6)."""
+        return twist_jacobian(self._gazed(name, point))
+
+    def _gazed(self, name: str, point: np.ndarray) -> np.ndarray:
+        """:meth:`camera_points` with depths below ``MIN_DEPTH`` clamped there (what the gaze Jacobian is taken at)."""
         p_c = self.camera_points(name, point)
         p_c[..., 2] = np.maximum(p_c[..., 2], MIN_DEPTH)
-        return image_jacobian(p_c, self.camera_jacobians[name])
+        return p_c
 
 
 def pool_kinematics(

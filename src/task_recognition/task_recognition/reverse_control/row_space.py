@@ -259,6 +259,16 @@ def _projected_out(columns: np.ndarray, directions: np.ndarray) -> tuple[np.ndar
     return coords, columns - directions @ coords
 
 
+def projected_off(basis: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The columns ``w`` (..., T, nv, k) with the orthonormal ``basis`` (T, nv, r) projected out, (I − Q Qᵀ) w at
+    each sample, by Gram–Schmidt twice (twice is enough: Kahan–Parlett)."""
+    if basis.shape[2]:
+        basis_t = np.swapaxes(basis, 1, 2)
+        for _ in range(2):
+            w = w - basis @ (basis_t @ w)
+    return w
+
+
 def new_directions(basis: np.ndarray, jacobian: np.ndarray, independent_only: bool = False) -> np.ndarray | None:
     """Orthonormal directions (..., T, nv, k) that the rows of ``jacobian`` (..., T, k, nv) add to ``basis``
     (T, nv, r), each sample on its own (for each leading index of ``jacobian``: the same values as one at a time);
@@ -266,10 +276,7 @@ def new_directions(basis: np.ndarray, jacobian: np.ndarray, independent_only: bo
     path: no rank-revealing eigen-decomposition)."""
     w = np.swapaxes(jacobian, -2, -1)  # (..., T, nv, k)
     scale = np.sum(w**2, axis=(-2, -1))  # (..., T)
-    if basis.shape[2]:
-        basis_t = np.swapaxes(basis, 1, 2)
-        for _ in range(2):  # twice is enough (Kahan–Parlett)
-            w = w - basis @ (basis_t @ w)
+    w = projected_off(basis, w)
     gram = np.swapaxes(w, -2, -1) @ w  # (..., T, k, k)
     floor = RANK_TOLERANCE * np.maximum(scale, 1e-300)  # (..., T)
     try:  # independent rows (the usual case): W L⁻ᵀ with G = L Lᵀ is orthonormal
