@@ -88,14 +88,24 @@ class Listener:
         """Header stamps of the messages received on ``topic`` [ns], in arrival order."""
         return [stamp_to_ns(msg.header.stamp) for msg in self.messages.get(topic, [])]
 
-    def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 20.0) -> Any:
-        """Call a service once it is available; the response (None on timeout)."""
+    def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 20.0,
+             resend_s: float | None = 3.0) -> Any:
+        """Call a service once it is available; the response (None on timeout). A request without an answer after
+        ``resend_s`` is sent again, and the first answer to any of them is returned (None: never resent, for a
+        request that must not be carried out twice). A server that has just started can drop its response to a
+        client whose response reader it has not discovered yet, while the client already sees the service ready
+        (discovery is per endpoint: ros2/rmw_fastrtps#390, ros2/rmw_cyclonedds#187)."""
         client = self.node.create_client(srv_type, name)
+        deadline = time.monotonic() + timeout_s
         if not self.spin_until(client.service_is_ready, timeout_s):
             return None
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout_s)
-        return future.result() if future.done() else None
+        futures = []
+        while time.monotonic() < deadline:
+            futures.append(client.call_async(request))
+            wait = deadline - time.monotonic() if resend_s is None else min(resend_s, deadline - time.monotonic())
+            if self.spin_until(lambda: any(f.done() for f in futures), wait):
+                return next(f for f in futures if f.done()).result()
+        return None
 
     def close(self) -> None:
         self.node.destroy_node()

@@ -126,7 +126,7 @@ def test_analyze_service_reports_the_last_motion_and_refuses_when_there_is_none(
     recognizer = start_node(RECOGNIZER, ros_env, tmp_path / "recognizer.log", ros_args=["-p", "auto_analyze:=false"])
     with listener(ros_env) as ros, nodes(recognizer):
         ros.subscribe(DiagnosticArray, "/recognizer/detected_tasks", _qos())
-        empty = ros.call(Trigger, "/recognizer/analyze", Trigger.Request())
+        empty = ros.call(Trigger, "/recognizer/analyze", Trigger.Request(), resend_s=None)
         assert empty is not None and not empty.success and "no motion" in empty.message
         sim = start_node(SIM, ros_env, tmp_path / "sot_sim.log", ros_args=["-p", "scenario:=2a", "-p", "real_time:=false"])
         with nodes(sim):
@@ -134,7 +134,7 @@ def test_analyze_service_reports_the_last_motion_and_refuses_when_there_is_none(
         assert sim.returncode == 0
         ros.spin_for(1.0)
         assert ros.messages["/recognizer/detected_tasks"] == []  # auto_analyze is off
-        response = ros.call(Trigger, "/recognizer/analyze", Trigger.Request(), timeout_s=20.0)
+        response = ros.call(Trigger, "/recognizer/analyze", Trigger.Request(), timeout_s=20.0, resend_s=None)
         log = (tmp_path / "recognizer.log").read_text()
         assert response is not None and response.success, log[-1500:]
         assert ros.spin_until(lambda: bool(ros.messages["/recognizer/detected_tasks"]), 5.0)
@@ -228,7 +228,7 @@ def test_a_robot_standing_still_is_reported_at_rest_on_every_output(ros_env: dic
             publisher.publish(msg)
             ros.spin_for(0.001)
         ros.spin_for(1.0)
-        response = ros.call(Trigger, "/recognizer/analyze", Trigger.Request(), timeout_s=20.0)
+        response = ros.call(Trigger, "/recognizer/analyze", Trigger.Request(), timeout_s=20.0, resend_s=None)
         assert response is not None and response.success and "at rest" in response.message, log.read_text()[-1500:]
         assert ros.spin_until(lambda: bool(ros.messages["/recognizer/report"]) and bool(ros.messages["/recognizer/segments"]), 10.0)
         report = json.loads(ros.messages["/recognizer/report"][-1].data)
