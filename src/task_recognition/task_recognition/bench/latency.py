@@ -13,6 +13,10 @@ The stream alternates paper motions and min-jerk returns to half-sitting, which 
 too (half of the results). A return is no stack of tasks: the pool does not explain it, and its analysis (the
 separation search) takes ~10x a paper motion's, so the median over all results falls between the two kinds.
 ``paper`` and ``returns`` give each kind's figures apart.
+
+``reference_ms`` (``before`` and ``after`` the stream) is the time of :func:`.speed.reference_workload`, the fixed
+loop that tells which speed the (virtual) machine runs at: this one's CPU runs at two speeds ~1.8x apart, and
+every latency scales with it (:mod:`.speed`).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import json
 import numpy as np
 
 from .live import run_live
+from .speed import reference_ms
 
 CYCLE_S = 1.0 + 3.0 + 1.0 + 1.5  # rest, motion, hold, return (bench.live_stream defaults)
 
@@ -37,7 +42,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     recognizer_args = () if args.analysis_processes is None else ("-p", f"analysis_processes:={args.analysis_processes}")
+    before = _round(reference_ms())
     run = run_live(args.rate, args.motions * CYCLE_S + 0.5, args.domain, recognizer_args=recognizer_args)
+    reference = {"before": before, "after": _round(reference_ms())}
     latencies = run.latencies_ms()
     analysis = np.array([r.report.get("analysis_time_s", np.nan) for r in run.results]) * 1e3
     paper = {id(result) for _, result in run.matched() if result is not None}
@@ -48,6 +55,7 @@ def main(argv: list[str]) -> int:
         figures[kind] = {"results": len(results), **_figures(run.latencies_ms(results), np.array(
             [r.report.get("analysis_time_s", np.nan) for r in results]) * 1e3),
             "non_analysis_ms_median": _non_analysis(run, results)}
+    figures["reference_ms"] = reference
     figures["latencies_ms"] = [_round(v) for v in latencies]
     print(json.dumps(figures) if args.json else "\n".join(f"{k:>20}: {v}" for k, v in figures.items()))
     return 0

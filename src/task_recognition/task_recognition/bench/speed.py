@@ -43,6 +43,11 @@ def reference_workload() -> None:
         total += i * i
 
 
+def reference_ms(repeats: int = 5) -> float:
+    """Median wall time [ms] of :func:`reference_workload` over ``repeats`` calls."""
+    return float(np.median(_timed({"reference": reference_workload}, repeats)["reference"][:, 0]))
+
+
 def _timed(functions: dict[str, Callable[[], object]], repeats: int) -> dict[str, np.ndarray]:
     """Wall and CPU times [ms] (repeats, 2) of each of ``functions``, called once each per repeat, in turn."""
     times = {name: np.empty((repeats, 2)) for name in functions}
