@@ -102,7 +102,8 @@ class Listener:
         futures = []
         while time.monotonic() < deadline:
             futures.append(client.call_async(request))
-            wait = deadline - time.monotonic() if resend_s is None else min(resend_s, deadline - time.monotonic())
+            remaining = deadline - time.monotonic()
+            wait = remaining if resend_s is None else min(resend_s, remaining)
             if self.spin_until(lambda: any(f.done() for f in futures), wait):
                 return next(f for f in futures if f.done()).result()
         return None
